@@ -1,0 +1,34 @@
+"""hjreach: a JAX level-set solver of Hamilton-Jacobi-Isaacs games."""
+
+__version__ = "0.1.0"
+
+from hjreach import systems  # noqa: E402,F401  (registers the worked games)
+from hjreach.dynamics import ControlAffineGame, register_system  # noqa: E402
+from hjreach.grid import Grid  # noqa: E402
+from hjreach.sets import Ball, Box  # noqa: E402
+from hjreach.shapes import Cylinder, Rectangle  # noqa: E402
+from hjreach.solver import (  # noqa: E402
+    ACCURACIES,
+    SolverDivergedError,
+    SolverSettings,
+    solve,
+    time_to_reach,
+)
+from hjreach.systems import HolonomicGame, RelativeUnicycleGame  # noqa: E402
+
+__all__ = [
+    "ACCURACIES",
+    "Ball",
+    "Box",
+    "ControlAffineGame",
+    "Cylinder",
+    "Grid",
+    "HolonomicGame",
+    "Rectangle",
+    "RelativeUnicycleGame",
+    "SolverDivergedError",
+    "SolverSettings",
+    "register_system",
+    "solve",
+    "time_to_reach",
+]

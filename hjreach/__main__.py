@@ -1,0 +1,209 @@
+"""python -m hjreach {solve, ls, show, plot, rm, verify}: the value-tube cache."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+
+import numpy as np
+
+from hjreach import store
+from hjreach.dynamics import SYSTEMS, system_from_config
+from hjreach.grid import Grid
+from hjreach.shapes import Cylinder
+from hjreach.solver import ACCURACIES, DISSIPATIONS, MODES, SolverSettings, time_to_reach
+
+
+def _floats(text: str) -> tuple[float, ...]:
+    return tuple(float(eval(t, {"pi": math.pi, "__builtins__": {}})) for t in text.split(","))
+
+
+def _ints(text: str) -> tuple[int, ...]:
+    return tuple(int(t) for t in text.split(","))
+
+
+def _params(items: list[str]) -> dict:
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--param needs NAME=VALUE, got {item!r}")
+        out[name] = float(value)
+    return out
+
+
+def build_solve(args):
+    game = system_from_config({"system": args.system, "params": _params(args.param)})
+    default = type(game).default_grid()
+    shape = _ints(args.shape) if args.shape else default.shape
+    lo = _floats(args.lo) if args.lo else default.lo
+    hi = _floats(args.hi) if args.hi else default.hi
+    grid = Grid(lo, hi, shape, default.periodic, default.names, default.boundary)
+    if not args.horizon > 0:
+        raise ValueError(f"--horizon must be > 0, got {args.horizon}")
+    if not 0 < args.save_every <= args.horizon:
+        raise ValueError(f"--save-every must be in (0, horizon], got {args.save_every}")
+    n = max(1, round(args.horizon / args.save_every))
+    times = np.linspace(0.0, args.horizon, n + 1)
+    target = game.default_target()
+    if args.target_radius is not None:
+        target = Cylinder(target.center, args.target_radius, target.dims)
+    for d, c in zip(target.dims, target.center, strict=True):
+        if not grid.lo[d] <= c <= grid.hi[d]:
+            raise ValueError(f"target centre {target.center} lies outside the grid")
+    settings = SolverSettings.with_accuracy(
+        args.accuracy, dissipation=args.dissipation, cfl=args.cfl, mode=args.mode
+    )
+    return game, grid, times, target, settings
+
+
+def cmd_solve(args):
+    game, grid, times, target, settings = build_solve(args)
+    start = time.perf_counter()
+    ds, key, hit = store.cached_solve(
+        game, grid, times, target, settings, args.cache_dir, progress=not args.quiet
+    )
+    took = time.perf_counter() - start
+    print(f"key  {key}")
+    print(f"path {store.path_of(key, args.cache_dir)}")
+    print(f"{'cache hit' if hit else 'solved'} in {took:.2f} s")
+
+
+def cmd_ls(args):
+    paths = store.entries(args.cache_dir)
+    if not paths:
+        print(f"(empty: {store.cache_dir(args.cache_dir)})")
+    for path in paths:
+        try:
+            ds = store.load(path)
+            cfg = json.loads(ds.attrs["config"])
+            shape = "x".join(str(s) for s in cfg["grid"]["shape"])
+            print(
+                f"{path.stem}  {cfg['game']['system']:<18} {shape:<12} T={ds.attrs['horizon']:g}s "
+                f"{ds.attrs['scheme']}/{ds.attrs['integrator']}/{ds.attrs['dissipation']} "
+                f"{path.stat().st_size / 1e6:.1f} MB"
+            )
+        except store.CacheError as exc:
+            print(f"{path.stem}  BROKEN: {exc}")
+
+
+def cmd_show(args):
+    ds = store.load(args.key, args.cache_dir)
+    cfg = json.loads(ds.attrs["config"])
+    print(json.dumps(cfg, indent=2))
+    for k in ("solve_seconds", "versions", "content_hash"):
+        print(f"{k}: {ds.attrs.get(k)}")
+    v = ds["value"].values
+    print(f"value range: [{v.min():.4g}, {v.max():.4g}]")
+    print("time_to_go  captured_fraction  steps")
+    for i, t in enumerate(ds["time_to_go"].values):
+        print(f"{t:10.3g}  {np.mean(v[i] <= 0):17.4f}  {int(ds['steps'].values[i]):5d}")
+
+
+def cmd_plot(args):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    ds = store.load(args.key, args.cache_dir)
+    ttr = time_to_reach(ds)
+    dims = ds["value"].dims[1:]
+    if len(dims) == 2:
+        slices = [None]
+    else:
+        third = ds[dims[2]].values
+        wanted = _floats(args.slices) if args.slices else (-math.pi / 2, 0.0, math.pi / 2, third[0])
+        slices = sorted({int(np.argmin(np.abs(third - w))) for w in wanted})
+    horizon = float(ds.attrs["horizon"])
+    fig, axes = plt.subplots(1, len(slices), figsize=(4.2 * len(slices) + 1, 4), squeeze=False)
+    times = ds["time_to_go"].values
+    levels_at = np.unique(np.linspace(0, len(times) - 1, min(5, len(times))).round().astype(int))
+    for ax, k in zip(axes[0], slices, strict=True):
+        t = ttr.values if k is None else ttr.values[..., k]
+        v = ds["value"].values if k is None else ds["value"].values[..., k]
+        x, y = ds[dims[0]].values, ds[dims[1]].values
+        im = ax.pcolormesh(
+            x,
+            y,
+            np.where(np.isfinite(t), t, np.nan).T,
+            vmin=0,
+            vmax=horizon,
+            cmap="viridis",
+            shading="auto",
+        )
+        for i in levels_at:
+            ax.contour(x, y, v[i].T, levels=[0], colors="w", linewidths=0.8)
+        ax.set_aspect("equal")
+        ax.set_xlabel(f"{dims[0]} [m]")
+        ax.set_ylabel(f"{dims[1]} [m]")
+        title = "" if k is None else f"{dims[2]} = {ds[dims[2]].values[k]:+.2f} rad"
+        ax.set_title(title + "\n(grey: not captured within the horizon)", fontsize=9)
+        ax.set_facecolor("0.85")
+    fig.colorbar(im, ax=axes[0].tolist(), label="time to capture [s]")
+    fig.suptitle(f"{ds.attrs['system']} {args.key}: time to capture; white: zero level sets")
+    out = args.out or f"{args.key}.png"
+    fig.savefig(out, dpi=110)
+    print(out)
+
+
+def cmd_rm(args):
+    print(f"removed {store.remove(args.key, args.cache_dir)}")
+
+
+def cmd_verify(args):
+    results = store.verify(args.cache_dir)
+    bad = [(k, m) for k, m in results if m]
+    for key, message in results:
+        print(f"{key}  {'ok' if message is None else message}")
+    print(f"{len(results) - len(bad)} ok, {len(bad)} broken")
+    return 1 if bad else 0
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m hjreach", description=__doc__)
+    p.add_argument("--cache-dir", default=None, help="default: $HJREACH_CACHE or ./cache/hjreach")
+    sub = p.add_subparsers(dest="command", required=True)
+    s = sub.add_parser("solve", help="solve a game (or find it in the cache)")
+    s.add_argument("--system", default="relative_unicycle", choices=sorted(SYSTEMS))
+    s.add_argument("--param", action="append", default=[], help="NAME=VALUE, repeatable")
+    s.add_argument("--shape", help="points per dimension, e.g. 101,101,64")
+    s.add_argument("--lo", help="lower bounds, e.g. -15,-15,-pi")
+    s.add_argument("--hi", help="upper bounds, e.g. 15,15,pi")
+    s.add_argument("--horizon", type=float, default=20.0, help="seconds (default 20)")
+    s.add_argument("--save-every", type=float, default=0.5, help="seconds between saved slices")
+    s.add_argument("--accuracy", default="very_high", choices=list(ACCURACIES))
+    s.add_argument("--dissipation", default="global", choices=DISSIPATIONS)
+    s.add_argument("--cfl", type=float, default=0.75)
+    s.add_argument("--mode", default="tube", choices=MODES)
+    s.add_argument("--target-radius", type=float, default=None)
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(run=cmd_solve)
+    sub.add_parser("ls", help="list cached solutions").set_defaults(run=cmd_ls)
+    for name, fn, text in (("show", cmd_show, "attrs and summary"), ("rm", cmd_rm, "delete")):
+        q = sub.add_parser(name, help=text)
+        q.add_argument("key")
+        q.set_defaults(run=fn)
+    q = sub.add_parser("plot", help="time-to-capture and zero level sets on theta slices (PNG)")
+    q.add_argument("key")
+    q.add_argument("--out", help="PNG path (default KEY.png)")
+    q.add_argument("--slices", help="theta values, e.g. -pi/2,0,pi/2")
+    q.set_defaults(run=cmd_plot)
+    sub.add_parser("verify", help="re-hash every cached file").set_defaults(run=cmd_verify)
+    return p
+
+
+def main(argv=None) -> int:
+    args = parser().parse_args(argv)
+    try:
+        return args.run(args) or 0
+    except (ValueError, store.CacheError, SyntaxError, NameError, TypeError) as exc:
+        print(f"hjreach: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

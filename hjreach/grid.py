@@ -1,0 +1,183 @@
+"""Uniform Cartesian grids with periodic dimensions, boundary padding and interpolation.
+
+Outside the bounds of a non-periodic dimension, interpolation projects the query onto the box
+(the value at the nearest boundary point); `Grid.contains` tells which queries were outside.
+Periodic dimensions wrap. Ghost cells for the finite differences are filled by extrapolating
+away from zero (the signed-distance targets used here grow outward, so the region beyond the
+box is treated as farther from the target, never as a source of capture), or linearly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+BOUNDARIES = ("extrapolate_away_from_zero", "extrapolate")
+
+
+@dataclass(frozen=True)
+class Grid:
+    lo: tuple[float, ...]
+    hi: tuple[float, ...]
+    shape: tuple[int, ...]
+    periodic: tuple[bool, ...]
+    names: tuple[str, ...] = ()
+    boundary: str = "extrapolate_away_from_zero"
+
+    def __post_init__(self):
+        n = len(self.shape)
+        lo, hi = tuple(float(v) for v in self.lo), tuple(float(v) for v in self.hi)
+        shape, periodic = tuple(int(s) for s in self.shape), tuple(bool(p) for p in self.periodic)
+        names = tuple(self.names) or tuple(f"x{i}" for i in range(n))
+        if n == 0 or not (len(lo) == len(hi) == len(periodic) == len(names) == n):
+            raise ValueError(
+                f"Grid: lo, hi, shape, periodic and names need one entry per dimension, got "
+                f"lo={lo}, hi={hi}, shape={shape}, periodic={periodic}, names={names}"
+            )
+        for name, a, b, s in zip(names, lo, hi, shape, strict=True):
+            if not (np.isfinite(a) and np.isfinite(b)) or a >= b:
+                raise ValueError(f"Grid: dimension {name!r} needs finite lo < hi, got [{a}, {b}]")
+            if s < 3:
+                raise ValueError(f"Grid: dimension {name!r} needs at least 3 points, got {s}")
+        if self.boundary not in BOUNDARIES:
+            raise ValueError(f"Grid: boundary {self.boundary!r} is not one of {BOUNDARIES}")
+        for attr, value in (("lo", lo), ("hi", hi), ("shape", shape), ("periodic", periodic)):
+            object.__setattr__(self, attr, value)
+        object.__setattr__(self, "names", names)
+
+    @property
+    def ndim(self) -> int:
+        return len(self.shape)
+
+    @property
+    def size(self) -> int:
+        return int(np.prod(self.shape))
+
+    @cached_property
+    def axes(self) -> tuple[np.ndarray, ...]:
+        """Coordinate vectors; a periodic dimension covers [lo, hi) without its endpoint."""
+        return tuple(
+            np.linspace(a, b, s, endpoint=not p, dtype=np.float64).astype(np.float32)
+            for a, b, s, p in zip(self.lo, self.hi, self.shape, self.periodic, strict=True)
+        )
+
+    @cached_property
+    def spacings(self) -> tuple[float, ...]:
+        return tuple(
+            (b - a) / (s if p else s - 1)
+            for a, b, s, p in zip(self.lo, self.hi, self.shape, self.periodic, strict=True)
+        )
+
+    def broadcast_axes(self) -> tuple[jnp.ndarray, ...]:
+        """Coordinate vectors shaped to broadcast against the grid (cheap stand-in for states)."""
+        return tuple(
+            jnp.asarray(ax).reshape([-1 if j == i else 1 for j in range(self.ndim)])
+            for i, ax in enumerate(self.axes)
+        )
+
+    def states(self) -> np.ndarray:
+        return np.stack(np.meshgrid(*self.axes, indexing="ij"), -1)
+
+    def to_config(self) -> dict:
+        return {
+            "lo": list(self.lo),
+            "hi": list(self.hi),
+            "shape": list(self.shape),
+            "periodic": list(self.periodic),
+            "names": list(self.names),
+            "boundary": self.boundary,
+        }
+
+    @classmethod
+    def from_config(cls, config: dict) -> Grid:
+        return cls(
+            tuple(config["lo"]),
+            tuple(config["hi"]),
+            tuple(config["shape"]),
+            tuple(config["periodic"]),
+            tuple(config.get("names", ())),
+            config.get("boundary", "extrapolate_away_from_zero"),
+        )
+
+    # -- finite-difference support -------------------------------------------------------------
+    def pad(self, values: jnp.ndarray, axis: int, width: int) -> jnp.ndarray:
+        """`values` with `width` ghost cells on both ends of `axis`."""
+        n = values.shape[axis]
+
+        def take(start, stop):
+            return jax.lax.slice_in_dim(values, start, stop, 1, axis)
+
+        if self.periodic[axis]:
+            return jnp.concatenate([take(n - width, n), values, take(0, width)], axis=axis)
+        first, second = take(0, 1), take(1, 2)
+        last, before = take(n - 1, n), take(n - 2, n - 1)
+        dist = jnp.arange(1, width + 1, dtype=values.dtype)
+        dist = dist.reshape([-1 if j == axis else 1 for j in range(values.ndim)])
+        if self.boundary == "extrapolate":
+            lo_step, hi_step = first - second, last - before
+        else:
+            lo_step = jnp.sign(first) * jnp.abs(second - first)
+            hi_step = jnp.sign(last) * jnp.abs(last - before)
+        left = jnp.flip(first + lo_step * dist, axis=axis)
+        right = last + hi_step * dist
+        return jnp.concatenate([left, values, right], axis=axis)
+
+    def central_gradient(self, values: jnp.ndarray) -> jnp.ndarray:
+        """Central differences (one-sided on non-periodic edges); last axis is the dimension."""
+        grads = []
+        for axis, h in enumerate(self.spacings):
+            ax = axis + values.ndim - self.ndim
+            if self.periodic[axis]:
+                g = (jnp.roll(values, -1, ax) - jnp.roll(values, 1, ax)) / (2 * h)
+            else:
+                g = jnp.gradient(values, h, axis=ax)
+            grads.append(g)
+        return jnp.stack(grads, -1)
+
+    # -- interpolation ---------------------------------------------------------------------
+    def contains(self, states) -> jnp.ndarray:
+        """True where every non-periodic coordinate lies within [lo, hi]."""
+        states = jnp.asarray(states)
+        inside = jnp.ones(states.shape[:-1], bool)
+        for i, (a, b, p) in enumerate(zip(self.lo, self.hi, self.periodic, strict=True)):
+            if not p:
+                inside &= (states[..., i] >= a) & (states[..., i] <= b)
+        return inside
+
+    def cell_weights(self, states) -> tuple[list[jnp.ndarray], list[jnp.ndarray]]:
+        """Per dimension: the two bracketing node indices (shape (..., 2)) and their weights."""
+        states = jnp.asarray(states, jnp.float32)
+        indices, weights = [], []
+        for i, (a, s, p, h) in enumerate(
+            zip(self.lo, self.shape, self.periodic, self.spacings, strict=True)
+        ):
+            pos = (states[..., i] - a) / h
+            if p:
+                pos = jnp.mod(pos, s)
+            else:
+                pos = jnp.clip(pos, 0.0, s - 1.0)
+            i0 = jnp.clip(jnp.floor(pos), 0, s - 1).astype(jnp.int32)
+            w1 = pos - i0
+            i1 = jnp.mod(i0 + 1, s) if p else jnp.minimum(i0 + 1, s - 1)
+            indices.append(jnp.stack([i0, i1], -1))
+            weights.append(jnp.stack([1.0 - w1, w1], -1))
+        return indices, weights
+
+    def interpolate(self, values, states) -> jnp.ndarray:
+        """Multilinear interpolation of `values` (grid shape + trailing dims) at `states`."""
+        values = jnp.asarray(values)
+        indices, weights = self.cell_weights(states)
+        batch = indices[0].shape[:-1]
+        trailing = values.shape[self.ndim :]
+        out = jnp.zeros(batch + trailing, values.dtype)
+        for corner in np.ndindex(*(2,) * self.ndim):
+            idx = tuple(ix[..., c] for ix, c in zip(indices, corner, strict=True))
+            w = 1.0
+            for wt, c in zip(weights, corner, strict=True):
+                w = w * wt[..., c]
+            out = out + w.reshape(batch + (1,) * len(trailing)) * values[idx]
+        return out

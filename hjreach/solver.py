@@ -1,0 +1,326 @@
+"""Level-set solver of the HJI equation in time-to-go tau >= 0:
+
+    dV/dtau = H(x, grad V)            (reachable set at exactly tau)
+    dV/dtau = min(0, H(x, grad V))    (reachable tube: within tau)
+
+with the Lax-Friedrichs numerical Hamiltonian H(x, (p- + p+)/2) + alpha . (p+ - p-)/2, TVD
+Runge-Kutta in time and CFL-limited steps. The whole right-hand side is one pure function of
+the value array, so XLA fuses the reconstructions, the Hamiltonian and the dissipation into a
+few passes over memory.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import math
+import time as _time
+from dataclasses import asdict, dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import xarray as xr
+
+from hjreach.dynamics import (
+    ControlAffineGame,
+    global_partial_bounds,
+    hamiltonian,
+    local_partial_bounds,
+)
+from hjreach.grid import Grid
+from hjreach.schemes import SCHEMES, get_scheme
+from hjreach.shapes import target_values
+
+DISSIPATIONS = ("global", "local", "local_local")
+MODES = ("tube", "set")
+# Named like hj_reachability's presets so runs can be set side by side.
+ACCURACIES = {
+    "low": ("first_order", 1),
+    "medium": ("eno2", 2),
+    "high": ("weno3", 3),
+    "very_high": ("weno5", 3),
+}
+FORMAT_VERSION = 1
+
+
+class SolverDivergedError(RuntimeError):
+    pass
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    scheme: str = "weno5"
+    integrator: int = 3  # order of the TVD Runge-Kutta method: 1, 2 or 3
+    dissipation: str = "global"
+    cfl: float = 0.75
+    mode: str = "tube"
+
+    def __post_init__(self):
+        get_scheme(self.scheme)
+        if self.integrator not in (1, 2, 3):
+            raise ValueError(f"integrator must be 1, 2 or 3 (TVD-RK order), got {self.integrator}")
+        if self.dissipation not in DISSIPATIONS:
+            raise ValueError(f"dissipation {self.dissipation!r} is not one of {DISSIPATIONS}")
+        if not 0 < self.cfl <= 1:
+            raise ValueError(f"cfl must be in (0, 1], got {self.cfl}")
+        if self.mode not in MODES:
+            raise ValueError(f"mode {self.mode!r} is not one of {MODES}")
+
+    @classmethod
+    def with_accuracy(cls, accuracy: str, **overrides) -> SolverSettings:
+        if accuracy not in ACCURACIES:
+            raise ValueError(f"unknown accuracy {accuracy!r}; known: {', '.join(ACCURACIES)}")
+        scheme, integrator = ACCURACIES[accuracy]
+        return cls(scheme=scheme, integrator=integrator, **overrides)
+
+
+def check_grid(game: ControlAffineGame, grid: Grid, settings: SolverSettings) -> None:
+    n = len(game.state_names)
+    if grid.ndim != n:
+        raise ValueError(f"grid has {grid.ndim} dimensions, system {game.name!r} has {n}")
+    for dim in range(n):
+        name = grid.names[dim]
+        period = game.periodic.get(dim)
+        if bool(grid.periodic[dim]) != (period is not None):
+            raise ValueError(
+                f"grid dimension {name!r}: periodic={grid.periodic[dim]} but the system's "
+                f"{game.state_names[dim]!r} is {'periodic' if period else 'not periodic'}"
+            )
+        span = grid.hi[dim] - grid.lo[dim]
+        if period is not None and abs(span - period) > 1e-6 * period:
+            raise ValueError(
+                f"periodic grid dimension {name!r} spans {span:.6g}, not its period {period:.6g}"
+            )
+    need = 2 * get_scheme(settings.scheme).width + 1
+    for name, s in zip(grid.names, grid.shape, strict=True):
+        if s < need:
+            raise ValueError(
+                f"grid dimension {name!r} has {s} points; scheme {settings.scheme!r} needs >= {need}"
+            )
+
+
+def make_rate(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
+    """rate(V) -> (dV/dtau, max_x sum_i alpha_i / h_i); the second term sets the CFL step."""
+    scheme = get_scheme(settings.scheme)
+    x = grid.broadcast_axes()
+    h = grid.spacings
+    k = scheme.width
+    global_alpha = global_partial_bounds(game, x)
+
+    def derivatives(values, axis):
+        padded = grid.pad(values, axis, k)
+        n = values.shape[axis]
+        diffs = jnp.diff(padded, axis=axis) / h[axis]
+        return scheme.derivatives(lambda j: jax.lax.slice_in_dim(diffs, k + j, k + j + n, 1, axis))
+
+    def rate(values):
+        left, right = zip(*(derivatives(values, a) for a in range(grid.ndim)), strict=True)
+        p_mid = [(a + b) / 2 for a, b in zip(left, right, strict=True)]
+        if settings.dissipation == "global":
+            alpha = global_alpha
+        else:
+            lo = [jnp.minimum(a, b) for a, b in zip(left, right, strict=True)]
+            hi = [jnp.maximum(a, b) for a, b in zip(left, right, strict=True)]
+            if settings.dissipation == "local_local":
+                alpha = local_partial_bounds(game, x, lo, hi)
+            else:
+                # Local in the derivative's own dimension, global range in the others.
+                g_lo = [jnp.min(a) for a in lo]
+                g_hi = [jnp.max(b) for b in hi]
+                alpha = [
+                    local_partial_bounds(
+                        game,
+                        x,
+                        [lo[j] if j == i else g_lo[j] for j in range(grid.ndim)],
+                        [hi[j] if j == i else g_hi[j] for j in range(grid.ndim)],
+                    )[i]
+                    for i in range(grid.ndim)
+                ]
+        ham = hamiltonian(game, x, p_mid)
+        for a, l, r in zip(alpha, left, right, strict=True):
+            ham = ham + a * (r - l) / 2
+        if settings.mode == "tube":
+            ham = jnp.minimum(ham, 0.0)
+        speed = sum(a / hi_ for a, hi_ in zip(alpha, h, strict=True))
+        return ham, jnp.max(jnp.broadcast_to(speed, values.shape))
+
+    return rate
+
+
+# Wider vectors pay off on AVX-512 machines; XLA ignores the hint where the ISA lacks them.
+COMPILER_OPTIONS = {"xla_cpu_prefer_vector_width": "512"}
+
+
+@functools.lru_cache(maxsize=8)
+def compiled_advance(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
+    """make_advance compiled once per (game, grid, settings), with the CPU options above."""
+    advance = make_advance(game, grid, settings)
+    spec = jax.ShapeDtypeStruct(grid.shape, jnp.float32)
+    scalar = jax.ShapeDtypeStruct((), jnp.float32)
+    lowered = advance.lower(spec, scalar, scalar)
+    options = COMPILER_OPTIONS if jax.default_backend() == "cpu" else None
+    return lowered.compile(compiler_options=options)
+
+
+def make_advance(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
+    """advance(values, tau, tau_target) -> (values, steps): TVD-RK steps up to tau_target."""
+    rate = make_rate(game, grid, settings)
+    order, cfl = settings.integrator, settings.cfl
+
+    def rk_step(tau, values, tau_target):
+        r0, speed = rate(values)
+        remaining = tau_target - tau
+        dt = jnp.minimum(cfl / speed, remaining)
+        last = cfl / speed >= remaining
+        v1 = values + dt * r0
+        if order == 1:
+            new = v1
+        elif order == 2:
+            new = (values + v1 + dt * rate(v1)[0]) / 2
+        else:
+            v2 = v1 + dt * rate(v1)[0]
+            v_half = 0.75 * values + 0.25 * v2
+            new = values / 3 + 2 / 3 * (v_half + dt * rate(v_half)[0])
+        return jnp.where(last, tau_target, tau + dt), new
+
+    @jax.jit
+    def advance(values, tau, tau_target):
+        def body(carry):
+            t, v, n = carry
+            t, v = rk_step(t, v, tau_target)
+            return t, v, n + 1
+
+        _, values, steps = jax.lax.while_loop(
+            lambda c: c[0] < tau_target, body, (tau, values, jnp.int32(0))
+        )
+        return values, steps
+
+    return advance
+
+
+def solve(
+    game: ControlAffineGame,
+    grid: Grid,
+    times,
+    target=None,
+    settings: SolverSettings = SolverSettings(),
+    progress: bool = True,
+) -> xr.Dataset:
+    """The value at each time-to-go in `times` (starting at 0), as a labelled Dataset."""
+    times = np.asarray(times, dtype=np.float64)
+    if times.ndim != 1 or times.size < 2 or times[0] != 0:
+        raise ValueError("times must be a 1-d sequence of time-to-go starting at 0")
+    if times[-1] <= 0:
+        raise ValueError(f"horizon must be > 0, got {times[-1]}")
+    if np.any(np.diff(times) <= 0):
+        raise ValueError("times must be strictly increasing")
+    check_grid(game, grid, settings)
+    target = game.default_target() if target is None else target
+    values0 = target_values(target, grid)
+
+    advance = compiled_advance(game, grid, settings)
+    values = jnp.asarray(values0)
+    out, steps = [values0], [0]
+    bar = _progress(progress, times[-1])
+    start = _time.perf_counter()
+    for t0, t1 in zip(times[:-1], times[1:], strict=True):
+        values, n = advance(values, jnp.float32(t0), jnp.float32(t1))
+        values.block_until_ready()
+        if not bool(jnp.all(jnp.isfinite(values))):
+            raise SolverDivergedError(
+                f"values became non-finite before time-to-go {t1:g} s: the CFL number "
+                f"({settings.cfl}) may be too large for the {settings.scheme} scheme, or the "
+                "dynamics' partial bounds are unbounded or wrong on this grid"
+            )
+        out.append(np.asarray(values))
+        steps.append(int(n))
+        if bar is not None:
+            bar.update(t1 - t0)
+    elapsed = _time.perf_counter() - start
+    if bar is not None:
+        bar.close()
+    return to_dataset(game, grid, target, times, settings, np.stack(out), steps, elapsed)
+
+
+def _progress(enabled, total):
+    if not enabled:
+        return None
+    from tqdm import tqdm
+
+    return tqdm(total=float(total), unit="s", desc="hjreach solve", leave=False)
+
+
+def solve_config(game, grid, target, times, settings) -> dict:
+    """Every input that changes the numbers (the cache key is a hash of this)."""
+    return {
+        "format_version": FORMAT_VERSION,
+        "game": game.to_config(),
+        "grid": grid.to_config(),
+        "target": target.to_config(),
+        "times": [float(t) for t in times],
+        "settings": asdict(settings),
+    }
+
+
+def to_dataset(game, grid, target, times, settings, values, steps, elapsed) -> xr.Dataset:
+    dims = ("time_to_go",) + tuple(grid.names)
+    coords = {"time_to_go": ("time_to_go", np.asarray(times, np.float32), {"units": "s"})}
+    for name, ax in zip(grid.names, grid.axes, strict=True):
+        coords[name] = (name, ax, {"units": "rad" if name == "theta" else "m"})
+    config = solve_config(game, grid, target, times, settings)
+    attrs = {
+        "config": json.dumps(config, sort_keys=True),
+        "system": game.name,
+        "scheme": settings.scheme,
+        "integrator": f"TVD-RK{settings.integrator}",
+        "dissipation": settings.dissipation,
+        "cfl": settings.cfl,
+        "mode": settings.mode,
+        "horizon": float(times[-1]),
+        "solve_seconds": float(elapsed),
+        "versions": json.dumps(_versions()),
+    }
+    return xr.Dataset(
+        {
+            "value": (dims, values.astype(np.float32)),
+            "steps": ("time_to_go", np.asarray(steps, np.int32)),
+        },
+        coords=coords,
+        attrs=attrs,
+    )
+
+
+def _versions() -> dict:
+    import hjreach
+
+    return {"hjreach": hjreach.__version__, "jax": jax.__version__, "numpy": np.__version__}
+
+
+def time_to_reach(solution: xr.Dataset) -> xr.DataArray:
+    """Earliest time-to-go at which each state is inside the set (V <= 0), interpolating V
+    linearly between saved times; +inf where never within the horizon."""
+    v = solution["value"].values.astype(np.float64)
+    tau = solution["time_to_go"].values.astype(np.float64)
+    inside = v <= 0
+    ever = inside.any(0)
+    k = np.argmax(inside, axis=0)
+    km1 = np.maximum(k - 1, 0)
+    v_prev = np.take_along_axis(v, km1[None], 0)[0]
+    v_k = np.take_along_axis(v, k[None], 0)[0]
+    denom = np.where(v_prev - v_k > 0, v_prev - v_k, 1.0)
+    frac = np.clip(np.where(v_prev - v_k > 0, v_prev / denom, 1.0), 0.0, 1.0)
+    t = tau[km1] + (tau[k] - tau[km1]) * frac
+    t = np.where(k == 0, tau[0], t)
+    t = np.where(ever, t, math.inf)
+    space = solution["value"].dims[1:]
+    return xr.DataArray(
+        t.astype(np.float32),
+        dims=space,
+        coords={d: solution[d] for d in space},
+        name="time_to_reach",
+        attrs={"units": "s"},
+    )
+
+
+__all__ = ["ACCURACIES", "SCHEMES", "SolverSettings", "solve", "time_to_reach"]

@@ -1,0 +1,131 @@
+"""Content-addressed cache of solved value tubes on disk (netCDF, compressed).
+
+The key is a hash of every input that changes the numbers (`solver.solve_config`); the file
+also stores a hash of its own contents, checked on every load, so a truncated or altered file
+is reported by name and never used. Files are written under a temporary name and renamed into
+place, so concurrent writers of one key each leave a complete file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import uuid
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+from hjreach.solver import SolverSettings, solve, solve_config
+
+ENGINE = "h5netcdf"
+
+
+class CacheError(RuntimeError):
+    pass
+
+
+def cache_dir(path=None) -> Path:
+    """`path`, else $HJREACH_CACHE, else ./cache/hjreach."""
+    return Path(path or os.environ.get("HJREACH_CACHE") or Path.cwd() / "cache" / "hjreach")
+
+
+def key_of(config: dict) -> str:
+    blob = json.dumps(config, sort_keys=True, separators=(",", ":")).encode()
+    return hashlib.sha256(blob).hexdigest()[:16]
+
+
+def content_hash(ds: xr.Dataset) -> str:
+    h = hashlib.sha256(ds.attrs["config"].encode())
+    for name in sorted(ds.variables):
+        arr = np.ascontiguousarray(ds[name].values)
+        h.update(name.encode())
+        h.update(str(arr.dtype).encode())
+        h.update(arr.tobytes())
+    return h.hexdigest()
+
+
+def path_of(key: str, directory=None) -> Path:
+    return cache_dir(directory) / f"{key}.nc"
+
+
+def save(ds: xr.Dataset, directory=None) -> Path:
+    config = json.loads(ds.attrs["config"])
+    key = key_of(config)
+    out = path_of(key, directory)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    ds = ds.copy()
+    ds.attrs["key"] = key
+    ds.attrs["content_hash"] = content_hash(ds)
+    tmp = out.with_name(f".{out.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
+    encoding = {"value": {"zlib": True, "complevel": 4}}
+    try:
+        ds.to_netcdf(tmp, engine=ENGINE, encoding=encoding)
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return out
+
+
+def load(key_or_path, directory=None) -> xr.Dataset:
+    path = Path(key_or_path)
+    if path.suffix != ".nc":
+        path = path_of(str(key_or_path), directory)
+    if not path.exists():
+        raise CacheError(f"no cached solution {path.stem!r} in {path.parent}")
+    try:
+        with xr.open_dataset(path, engine=ENGINE) as ds:
+            ds = ds.load()
+    except Exception as exc:  # h5py raises several types for truncated or garbled files
+        raise CacheError(f"{path}: unreadable ({type(exc).__name__}: {exc}); delete it") from exc
+    stored = ds.attrs.get("content_hash")
+    if stored is None or stored != content_hash(ds):
+        raise CacheError(f"{path}: content hash mismatch (file altered or corrupted); delete it")
+    if ds.attrs.get("key") != path.stem or key_of(json.loads(ds.attrs["config"])) != path.stem:
+        raise CacheError(f"{path}: its config does not hash to its name; delete it")
+    return ds
+
+
+def cached_solve(
+    game,
+    grid,
+    times,
+    target=None,
+    settings: SolverSettings = SolverSettings(),
+    directory=None,
+    progress: bool = True,
+) -> tuple[xr.Dataset, str, bool]:
+    """(solution, key, hit): the cached solution if present and intact, else solve and store."""
+    target = game.default_target() if target is None else target
+    key = key_of(solve_config(game, grid, target, np.asarray(times, np.float64), settings))
+    if path_of(key, directory).exists():
+        return load(key, directory), key, True
+    ds = solve(game, grid, times, target, settings, progress=progress)
+    save(ds, directory)
+    return load(key, directory), key, False
+
+
+def entries(directory=None) -> list[Path]:
+    d = cache_dir(directory)
+    return sorted(d.glob("*.nc")) if d.exists() else []
+
+
+def remove(key: str, directory=None) -> Path:
+    path = path_of(key, directory)
+    if not path.exists():
+        raise CacheError(f"no cached solution {key!r} in {path.parent}")
+    path.unlink()
+    return path
+
+
+def verify(directory=None) -> list[tuple[str, str | None]]:
+    """(key, None) for each intact file, (key, message) for each broken one."""
+    out = []
+    for path in entries(directory):
+        try:
+            load(path)
+            out.append((path.stem, None))
+        except CacheError as exc:
+            out.append((path.stem, str(exc)))
+    return out

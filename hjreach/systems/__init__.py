@@ -1,0 +1,6 @@
+"""Worked games; each registers itself so a solution's attrs can rebuild it."""
+
+from hjreach.systems.holonomic import HolonomicGame
+from hjreach.systems.relative_unicycle import RelativeUnicycleGame
+
+__all__ = ["HolonomicGame", "RelativeUnicycleGame"]
