@@ -96,7 +96,8 @@ def check_grid(game: ControlAffineGame, grid: Grid, settings: SolverSettings) ->
     for name, s in zip(grid.names, grid.shape, strict=True):
         if s < need:
             raise ValueError(
-                f"grid dimension {name!r} has {s} points; scheme {settings.scheme!r} needs >= {need}"
+                f"grid dimension {name!r} has {s} points; "
+                f"scheme {settings.scheme!r} needs >= {need}"
             )
 
 

@@ -1,0 +1,90 @@
+"""The same games and grids in hj_reachability 0.7.0, the reference solver we compare against.
+
+Imported only by benchmarks and tests: hj_reachability is a test extra, never a runtime need.
+"""
+
+from __future__ import annotations
+
+import hj_reachability as hj
+import jax.numpy as jnp
+import numpy as np
+
+import hjreach
+
+
+class RelativeUnicycle(hj.ControlAndDisturbanceAffineDynamics):
+    def __init__(self, game: hjreach.RelativeUnicycleGame):
+        u, d = game.control_set, game.disturbance_set
+        super().__init__(
+            "min",
+            "max",
+            hj.sets.Box(jnp.array(u.lo), jnp.array(u.hi)),
+            hj.sets.Box(jnp.array(d.lo), jnp.array(d.hi)),
+        )
+
+    def open_loop_dynamics(self, state, time):
+        return jnp.zeros(3)
+
+    def control_jacobian(self, state, time):
+        px, py, _ = state
+        return jnp.array([[-1.0, py], [0.0, -px], [0.0, -1.0]])
+
+    def disturbance_jacobian(self, state, time):
+        theta = state[2]
+        return jnp.array([[jnp.cos(theta), 0.0], [jnp.sin(theta), 0.0], [0.0, 1.0]])
+
+
+class Holonomic(hj.ControlAndDisturbanceAffineDynamics):
+    def __init__(self, game: hjreach.HolonomicGame):
+        super().__init__(
+            "min",
+            "max",
+            hj.sets.Ball(jnp.zeros(2), game.pursuer_speed),
+            hj.sets.Ball(jnp.zeros(2), game.evader_speed),
+        )
+
+    def open_loop_dynamics(self, state, time):
+        return jnp.zeros(2)
+
+    def control_jacobian(self, state, time):
+        return -jnp.eye(2)
+
+    def disturbance_jacobian(self, state, time):
+        return jnp.eye(2)
+
+
+def reference_dynamics(game):
+    if isinstance(game, hjreach.RelativeUnicycleGame):
+        return RelativeUnicycle(game)
+    if isinstance(game, hjreach.HolonomicGame):
+        return Holonomic(game)
+    raise TypeError(f"no hj_reachability twin for {type(game).__name__}")
+
+
+def reference_grid(grid: hjreach.Grid):
+    box = hj.sets.Box(np.array(grid.lo), np.array(grid.hi))
+    periodic = tuple(i for i, p in enumerate(grid.periodic) if p)
+    return hj.Grid.from_lattice_parameters_and_boundary_conditions(
+        box, grid.shape, periodic_dims=periodic if periodic else None
+    )
+
+
+def reference_settings(accuracy: str, mode: str = "tube"):
+    post = hj.solver.backwards_reachable_tube if mode == "tube" else hj.solver.identity
+    return hj.SolverSettings.with_accuracy(accuracy, hamiltonian_postprocessor=post)
+
+
+def reference_solve(game, grid: hjreach.Grid, times, accuracy: str, mode: str = "tube"):
+    """hj_reachability's values at the time-to-go in `times`, shape (len(times), *grid.shape)."""
+    hgrid = reference_grid(grid)
+    target = game.default_target()
+    values0 = jnp.asarray(target.signed_distance(np.asarray(hgrid.states)), jnp.float32)
+    out = hj.solve(
+        reference_settings(accuracy, mode),
+        reference_dynamics(game),
+        hgrid,
+        -jnp.asarray(times, jnp.float32),
+        values0,
+        progress_bar=False,
+    )
+    return np.asarray(out.block_until_ready())

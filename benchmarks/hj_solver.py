@@ -1,0 +1,278 @@
+"""hjreach against hj_reachability 0.7.0 on the same games, grids and numerics, in one run.
+
+python -m benchmarks.hj_solver [--horizon 20] [--shape 51,51,36] [--quick]
+
+1. The relative-unicycle game at every accuracy level (global Lax-Friedrichs, tube mode):
+   wall-clock of both solvers (compilation excluded for both), ns per grid point per step,
+   speedup and value agreement.
+2. The 101x101x64 game over [-15, 15]^2, 20 s, very_high: our wall-clock (the reference takes
+   about 31 minutes here, so it is only run with --large-reference).
+3. Accuracy per second on the holonomic game's exact tube: the reference's very_high error and
+   time, and the cheapest of our configurations that reaches that error.
+Writes results/benchmarks/hj_solver.md and .json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import jax
+import numpy as np
+
+import hjreach
+from benchmarks import report
+from benchmarks.hj_reference import reference_solve
+from hjreach.solver import compiled_advance, make_rate
+
+
+def _best_of(fn, repeats):
+    best, out = math.inf, None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - start)
+    return best, out
+
+
+def flops_per_point_stage(game, grid, settings) -> float:
+    rate = jax.jit(make_rate(game, grid, settings))
+    spec = jax.ShapeDtypeStruct(grid.shape, np.float32)
+    cost = rate.lower(spec).compile().cost_analysis()
+    cost = cost[0] if isinstance(cost, list) else cost
+    return float(cost.get("flops", float("nan"))) / grid.size
+
+
+def peak_gflops() -> tuple[float, str]:
+    """2 FMA units x 16 fp32 lanes (AVX-512) x 2 flops x clock x cores, from /proc/cpuinfo."""
+    mhz, lanes = 0.0, 8
+    try:
+        text = open("/proc/cpuinfo").read()
+        mhz = max(float(line.split(":")[1]) for line in text.splitlines() if "cpu MHz" in line)
+        lanes = 16 if "avx512f" in text else 8
+    except (OSError, ValueError):
+        pass
+    import os
+
+    cores = os.cpu_count() or 1
+    peak = cores * 2 * lanes * 2 * mhz / 1e3
+    return peak, f"{cores} cores x 2 FMA x {lanes} lanes x 2 flop x {mhz:.0f} MHz"
+
+
+def unicycle_rows(shape, extent, horizon, accuracies, repeats, with_reference=True):
+    game = hjreach.RelativeUnicycleGame()
+    grid = hjreach.RelativeUnicycleGame.default_grid(shape, extent)
+    times = [0.0, horizon]
+    rows = []
+    for acc in accuracies:
+        settings = hjreach.SolverSettings.with_accuracy(acc)
+        compiled_advance(game, grid, settings)  # compile outside the timing
+        hjreach.solve(game, grid, [0.0, 0.05], settings=settings, progress=False)
+        ours_s, sol = _best_of(
+            lambda s=settings: hjreach.solve(game, grid, times, settings=s, progress=False),
+            repeats,
+        )
+        steps = int(sol["steps"].values.sum())
+        ours = sol["value"].values[-1]
+        row = {
+            "case": "relative_unicycle",
+            "accuracy": acc,
+            "scheme": settings.scheme,
+            "integrator": f"TVD-RK{settings.integrator}",
+            "dissipation": settings.dissipation,
+            "grid": "x".join(map(str, shape)),
+            "extent_m": extent,
+            "horizon": horizon,
+            "steps": steps,
+            "ours_s": round(ours_s, 3),
+            "ours_ns_per_point_step": round(ours_s / steps / grid.size * 1e9, 2),
+        }
+        flops = flops_per_point_stage(game, grid, settings) * settings.integrator
+        row["flops_per_point_step"] = round(flops, 1)
+        row["ours_gflops"] = round(flops * steps * grid.size / ours_s / 1e9, 2)
+        if with_reference:
+            reference_solve(game, grid, [0.0, 0.05], acc)  # compile (same shapes)
+            ref_s, ref = _best_of(lambda a=acc: reference_solve(game, grid, times, a), 1)
+            ref = ref[-1]
+            band = np.abs(ref) < 1
+            row.update(
+                reference_s=round(ref_s, 3),
+                reference_ns_per_point_step=round(ref_s / steps / grid.size * 1e9, 2),
+                speedup=round(ref_s / ours_s, 2),
+                max_abs_diff=float(np.abs(ours - ref)[band].max()),
+                max_abs_diff_all=float(np.abs(ours - ref).max()),
+            )
+        rows.append(row)
+        print(row, flush=True)
+    return rows
+
+
+def oracle_error(game, grid, values, tau):
+    exact = game.exact_value(grid.states(), tau)
+    band = np.abs(exact) <= 0.25
+    return float(np.abs(values - exact)[band].max())
+
+
+def accuracy_rows(horizon=1.0, ref_shape=(101, 101), repeats=3):
+    game = hjreach.HolonomicGame()
+    ref_grid = hjreach.HolonomicGame.default_grid(ref_shape)
+    reference_solve(game, ref_grid, [0.0, 0.05], "very_high")
+    ref_s, ref = _best_of(lambda: reference_solve(game, ref_grid, [0.0, horizon], "very_high"), 3)
+    ref_err = oracle_error(game, ref_grid, ref[-1], horizon)
+    rows = [
+        {
+            "case": "holonomic_oracle",
+            "solver": "hj_reachability",
+            "accuracy": "very_high",
+            "dissipation": "global",
+            "grid": "x".join(map(str, ref_shape)),
+            "horizon": horizon,
+            "seconds": round(ref_s, 4),
+            "oracle_error": ref_err,
+        }
+    ]
+    print(rows[-1], flush=True)
+    best = None
+    for dissipation in ("local_local", "local", "global"):
+        for n in (31, 41, 51, 61, 71, 81, 101, 121, 151):
+            grid = hjreach.HolonomicGame.default_grid((n, n))
+            settings = hjreach.SolverSettings.with_accuracy("very_high", dissipation=dissipation)
+            compiled_advance(game, grid, settings)
+            hjreach.solve(game, grid, [0.0, 0.05], settings=settings, progress=False)
+            s, sol = _best_of(
+                lambda g=grid, st=settings: hjreach.solve(
+                    game, g, [0.0, horizon], settings=st, progress=False
+                ),
+                repeats,
+            )
+            err = oracle_error(game, grid, sol["value"].values[-1], horizon)
+            row = {
+                "case": "holonomic_oracle",
+                "solver": "hjreach",
+                "accuracy": "very_high",
+                "dissipation": dissipation,
+                "grid": f"{n}x{n}",
+                "horizon": horizon,
+                "seconds": round(s, 4),
+                "oracle_error": err,
+                "time_fraction_of_reference": round(s / ref_s, 4),
+                "reaches_reference_error": err <= ref_err,
+            }
+            rows.append(row)
+            print(row, flush=True)
+            if err <= ref_err:
+                if best is None or s < best["seconds"]:
+                    best = row
+                break  # finer grids only cost more
+    return rows, best, ref_s, ref_err
+
+
+def markdown(uni, large, acc_rows, best, ref_s, ref_err, peak, peak_text) -> str:
+    lines = [
+        "# hjreach vs hj_reachability 0.7.0",
+        "",
+        f"Machine: {report.machine()}; jax {jax.__version__}. Both solvers on the same grid, "
+        "scheme, integrator, global Lax-Friedrichs dissipation, CFL 0.75, tube mode; "
+        "compilation excluded for both; values compared in the band |V| < 1.",
+        f"Arithmetic peak of this CPU (fp32): {peak:.0f} GFLOP/s ({peak_text}); XLA's own "
+        "flop count of our right-hand side gives the achieved rate.",
+        "",
+        "## Relative-unicycle game, every accuracy level",
+        "",
+        "| accuracy | grid | horizon [s] | steps | ours [s] | reference [s] | speedup | ours "
+        "ns/pt/step | ref ns/pt/step | GFLOP/s (% peak) | max abs diff |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for r in uni:
+        lines.append(
+            f"| {r['accuracy']} | {r['grid']} | {r['horizon']:g} | {r['steps']} | "
+            f"{r['ours_s']:.2f} | {r['reference_s']:.2f} | **{r['speedup']:.1f}x** | "
+            f"{r['ours_ns_per_point_step']:.1f} | {r['reference_ns_per_point_step']:.1f} | "
+            f"{r['ours_gflops']:.1f} ({100 * r['ours_gflops'] / peak:.1f} %) | "
+            f"{r['max_abs_diff']:.1e} |"
+        )
+    if large:
+        r = large
+        lines += [
+            "",
+            "## Large grid",
+            "",
+            f"{r['grid']} over [-{r['extent_m']:g}, {r['extent_m']:g}]^2 x [-pi, pi), "
+            f"{r['horizon']:g} s, {r['accuracy']}: **{r['ours_s']:.1f} s** ({r['steps']} steps, "
+            f"{r['ours_ns_per_point_step']:.1f} ns per point per step; target < 180 s). "
+            + (
+                f"Reference: {r['reference_s']:.0f} s, speedup {r['speedup']:.1f}x."
+                if "reference_s" in r
+                else "Reference not run (about 31 minutes here); pass --large-reference."
+            ),
+        ]
+    if acc_rows:
+        lines += [
+            "",
+            "## Accuracy per second: holonomic game, exact tube |x| - r - (b - a) tau",
+            "",
+            "Error: max |V - V_exact| over states within 0.25 m of the exact zero level set.",
+            "",
+            "| solver | dissipation | grid | seconds | error | time / reference |",
+            "|---|---|---|---|---|---|",
+        ]
+        for r in acc_rows:
+            frac = r.get("time_fraction_of_reference", 1.0)
+            lines.append(
+                f"| {r['solver']} | {r['dissipation']} | {r['grid']} | {r['seconds']:.4f} | "
+                f"{r['oracle_error']:.2e} | {frac:.4f} |"
+            )
+        if best:
+            lines += [
+                "",
+                f"Cheapest configuration reaching the reference's very_high error "
+                f"({ref_err:.2e} in {ref_s:.3f} s): {best['dissipation']} LF on {best['grid']}, "
+                f"{best['seconds']:.4f} s = **1/{ref_s / best['seconds']:.0f}** of the "
+                "reference's time (target: at most 1/30).",
+            ]
+    lines += ["", "Command: `python -m benchmarks.hj_solver " + ARGS + "`", ""]
+    return "\n".join(lines)
+
+
+ARGS = ""
+
+
+def main(argv=None):
+    global ARGS
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    p.add_argument("--horizon", type=float, default=20.0)
+    p.add_argument("--shape", default="51,51,36")
+    p.add_argument("--extent", type=float, default=12.0)
+    p.add_argument("--repeats", type=int, default=1)
+    p.add_argument("--skip-large", action="store_true")
+    p.add_argument("--large-reference", action="store_true")
+    p.add_argument("--skip-accuracy", action="store_true")
+    p.add_argument("--out-name", default="hj_solver")
+    args = p.parse_args(argv)
+    import sys
+
+    ARGS = " ".join(sys.argv[1:] if argv is None else argv)
+    shape = tuple(int(s) for s in args.shape.split(","))
+    peak, peak_text = peak_gflops()
+    uni = unicycle_rows(shape, args.extent, args.horizon, list(hjreach.ACCURACIES), args.repeats)
+    rows = list(uni)
+    large = None
+    if not args.skip_large:
+        large = unicycle_rows(
+            (101, 101, 64), 15.0, 20.0, ["very_high"], 1, with_reference=args.large_reference
+        )[0]
+        large["case"] = "relative_unicycle_large"
+        rows.append(large)
+    acc_rows, best, ref_s, ref_err = ([], None, None, None)
+    if not args.skip_accuracy:
+        acc_rows, best, ref_s, ref_err = accuracy_rows()
+        rows += acc_rows
+    report.write(
+        args.out_name, rows, markdown(uni, large, acc_rows, best, ref_s, ref_err, peak, peak_text)
+    )
+    print(f"wrote {report.RESULTS / (args.out_name + '.md')}")
+
+
+if __name__ == "__main__":
+    main()

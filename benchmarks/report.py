@@ -1,0 +1,35 @@
+"""Atomic writing of a benchmark's Markdown table and JSON rows under results/benchmarks/."""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import sys
+from pathlib import Path
+
+RESULTS = Path(__file__).resolve().parent.parent / "results" / "benchmarks"
+
+
+def write_atomic(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    tmp.write_text(text)
+    os.replace(tmp, path)
+
+
+def machine() -> str:
+    cpu = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return f"{cpu}, {os.cpu_count()} logical cores, Python {sys.version.split()[0]}"
+
+
+def write(name: str, rows: list[dict], markdown: str, out_dir: Path = RESULTS) -> None:
+    write_atomic(out_dir / f"{name}.json", json.dumps(rows, indent=2) + "\n")
+    write_atomic(out_dir / f"{name}.md", markdown)

@@ -1,0 +1,97 @@
+"""Game-optimal policies extracted from the value tube."""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+import hjreach
+from hjreach.policy import GamePolicy
+
+GAME = hjreach.RelativeUnicycleGame()
+HORIZON = 5.0
+
+
+@pytest.fixture(scope="module")
+def policy():
+    grid = hjreach.RelativeUnicycleGame.default_grid((41, 41, 32), extent=10.0)
+    sol = hjreach.solve(GAME, grid, np.linspace(0, HORIZON, 11), progress=False)
+    return GamePolicy(sol)
+
+
+def rel_rate(x, u, d):
+    px, py, th = x
+    vp, wp = u
+    ve, we = d
+    return np.array([-vp + ve * math.cos(th) + wp * py, ve * math.sin(th) - wp * px, we - wp])
+
+
+def play(policy, x0, duration, dt=0.02):
+    """Both players game-optimal, RK4 on the relative dynamics, controls held over each step."""
+    x, t, dist = np.array(x0, float), 0.0, []
+    while t < duration - 1e-9:
+        tau = max(duration - t, 0.0)
+        u = policy.pursuer(x[None], tau)[0].astype(float)
+        d = policy.evader(x[None], tau)[0].astype(float)
+        k1 = rel_rate(x, u, d)
+        k2 = rel_rate(x + dt / 2 * k1, u, d)
+        k3 = rel_rate(x + dt / 2 * k2, u, d)
+        k4 = rel_rate(x + dt * k3, u, d)
+        x = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        x[2] = (x[2] + math.pi) % (2 * math.pi) - math.pi
+        t += dt
+        dist.append(math.hypot(x[0], x[1]))
+    return np.array(dist)
+
+
+def test_pursuer_drives_straight_at_an_evader_dead_ahead(policy):
+    for theta in (0.0, -math.pi):
+        u = policy.pursuer(np.array([[4.0, 0.0, theta]]), HORIZON)[0]
+        np.testing.assert_allclose(u, [GAME.pursuer_v_max, 0.0])
+
+
+def test_pursuer_turns_toward_an_evader_on_its_left(policy):
+    u = policy.pursuer(np.array([[1.0, 3.0, 0.0], [1.0, -3.0, 0.0]]), HORIZON)
+    assert u[0, 1] == GAME.pursuer_w_max and u[1, 1] == -GAME.pursuer_w_max
+
+
+def test_evader_outside_the_tube_stays_free(policy):
+    x0 = [6.0, 1.0, 0.3]
+    assert policy.value(np.array([x0]), HORIZON)[0] > 0.5
+    dist = play(policy, x0, HORIZON)
+    assert dist.min() > GAME.capture_radius
+
+
+def test_evader_inside_the_tube_is_caught_near_its_time_to_capture(policy):
+    x0 = np.array([[3.0, 1.0, 0.5]])
+    ttc = float(policy.time_to_capture(x0)[0])
+    assert 0.5 < ttc < HORIZON - 1
+    dist = play(policy, x0[0], ttc + 0.6)
+    caught = np.nonzero(dist < GAME.capture_radius + 0.05)[0]
+    assert caught.size and abs((caught[0] + 1) * 0.02 - ttc) < 0.6
+
+
+def test_numpy_and_torch_give_the_same_controls_without_recompiling(policy):
+    rng = np.random.default_rng(1)
+    x = rng.uniform([-8, -8, -math.pi], [8, 8, math.pi], size=(256, 3)).astype(np.float32)
+    tau = rng.uniform(0, HORIZON, size=256).astype(np.float32)
+    u_np = policy.pursuer(x, tau)
+    values_before = policy.values
+    u_t = policy.pursuer(torch.from_numpy(x), torch.from_numpy(tau))
+    assert isinstance(u_t, torch.Tensor) and u_t.shape == (256, 2)
+    np.testing.assert_array_equal(u_np, u_t.numpy())
+    d_t = policy.evader(torch.from_numpy(x), 2.0)
+    assert d_t.shape == (256, 2)
+    assert policy.values is values_before
+    assert policy._controls._cache_size() == 2  # one per input signature, none per call
+
+
+def test_controls_respect_the_bounds(policy):
+    rng = np.random.default_rng(2)
+    x = rng.uniform([-12, -12, -4], [12, 12, 4], size=(500, 3))
+    u, d = policy.controls(x, 3.0)
+    assert np.all((u[:, 0] >= 0) & (u[:, 0] <= 3) & (np.abs(u[:, 1]) <= 2))
+    assert np.all((d[:, 0] >= 0) & (d[:, 0] <= 2.5) & (np.abs(d[:, 1]) <= 2))
+    inside = policy.contains(x)
+    assert inside.dtype == bool and (~inside).any() and inside.any()
