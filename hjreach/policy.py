@@ -23,11 +23,22 @@ from hjreach.solver import time_to_reach
 
 
 class GamePolicy:
-    def __init__(self, solution: xr.Dataset, tie_tol: float = 1e-3):
+    """Optimal inputs of both players.
+
+    With `time_optimal=True` (default) the costate at a state already inside the tube is
+    grad V at the state's own time-to-capture T(x) <= tau rather than at tau: there the state
+    lies on the zero level set, grad V is parallel to grad T, and the inputs are those of the
+    minimum-time game (the pursuer captures as early as the worst evader allows). Deep inside
+    the tube grad V(., tau) is nearly flat and its direction is round-off. Outside the tube
+    both choices coincide.
+    """
+
+    def __init__(self, solution: xr.Dataset, tie_tol: float = 1e-3, time_optimal: bool = True):
         config = json.loads(solution.attrs["config"])
         self.game = system_from_config(config["game"])
         self.grid = Grid.from_config(config["grid"])
         self.tie_tol = float(tie_tol)
+        self.time_optimal = bool(time_optimal)
         self.times = jnp.asarray(solution["time_to_go"].values, jnp.float32)
         self.horizon = float(self.times[-1])
         self.values = jnp.asarray(solution["value"].values, jnp.float32)
@@ -46,7 +57,7 @@ class GamePolicy:
         """Both players' optimal inputs, each (..., m), at states (..., n)."""
         x, like = _to_jax(states)
         tau = jnp.broadcast_to(_to_jax(time_to_go)[0], x.shape[:-1])
-        u, d = self._controls(self.values, self.gradients, self.times, x, tau)
+        u, d = self._controls(self.gradients, self._ttr_table, self.times, x, tau)
         return _like(u, like), _like(d, like)
 
     def act(self, player: str, states, time_to_go):
@@ -102,7 +113,9 @@ class GamePolicy:
     def _value_impl(self, values, times, x, tau):
         return self._interp_in_time(values, times, x, tau)
 
-    def _controls_impl(self, values, gradients, times, x, tau):
+    def _controls_impl(self, gradients, ttr_table, times, x, tau):
+        if self.time_optimal:
+            tau = jnp.minimum(tau, self.grid.interpolate(ttr_table, x))
         p = self._interp_in_time(gradients, times, x, tau)
         comps = [x[..., i] for i in range(x.shape[-1])]
         costate = [p[..., i] for i in range(p.shape[-1])]

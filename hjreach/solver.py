@@ -29,7 +29,7 @@ from hjreach.dynamics import (
     local_partial_bounds,
 )
 from hjreach.grid import Grid
-from hjreach.schemes import SCHEMES, get_scheme
+from hjreach.schemes import SCHEMES, Differences, get_scheme
 from hjreach.shapes import target_values
 
 DISSIPATIONS = ("global", "local", "local_local")
@@ -110,10 +110,7 @@ def make_rate(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
     global_alpha = global_partial_bounds(game, x)
 
     def derivatives(values, axis):
-        padded = grid.pad(values, axis, k)
-        n = values.shape[axis]
-        diffs = jnp.diff(padded, axis=axis) / h[axis]
-        return scheme.derivatives(lambda j: jax.lax.slice_in_dim(diffs, k + j, k + j + n, 1, axis))
+        return scheme.derivatives(Differences(grid.pad(values, axis, k), axis, k, h[axis]))
 
     def rate(values):
         left, right = zip(*(derivatives(values, a) for a in range(grid.ndim)), strict=True)
@@ -165,15 +162,15 @@ def compiled_advance(game: ControlAffineGame, grid: Grid, settings: SolverSettin
 
 
 def make_advance(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
-    """advance(values, tau, tau_target) -> (values, steps): TVD-RK steps up to tau_target."""
+    """advance(values, tau, tau_target) -> (values, tau_reached, steps), TVD-RK up to target."""
     rate = make_rate(game, grid, settings)
     order, cfl = settings.integrator, settings.cfl
 
     def rk_step(tau, values, tau_target):
         r0, speed = rate(values)
         remaining = tau_target - tau
-        dt = jnp.minimum(cfl / speed, remaining)
-        last = cfl / speed >= remaining
+        cfl_dt = cfl / speed
+        dt = jnp.minimum(cfl_dt, remaining)
         v1 = values + dt * r0
         if order == 1:
             new = v1
@@ -183,19 +180,23 @@ def make_advance(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
             v2 = v1 + dt * rate(v1)[0]
             v_half = 0.75 * values + 0.25 * v2
             new = values / 3 + 2 / 3 * (v_half + dt * rate(v_half)[0])
-        return jnp.where(last, tau_target, tau + dt), new
+        # An infinite or NaN speed bound gives no usable step: stop rather than spin.
+        stuck = ~(cfl_dt > 0) | ~jnp.isfinite(cfl_dt)
+        return jnp.where(cfl_dt >= remaining, tau_target, tau + dt), new, stuck
 
     @jax.jit
     def advance(values, tau, tau_target):
-        def body(carry):
-            t, v, n = carry
-            t, v = rk_step(t, v, tau_target)
-            return t, v, n + 1
+        """(values, tau reached, steps); tau reached < tau_target means the step broke down."""
 
-        _, values, steps = jax.lax.while_loop(
-            lambda c: c[0] < tau_target, body, (tau, values, jnp.int32(0))
+        def body(carry):
+            t, v, n, _ = carry
+            t, v, stuck = rk_step(t, v, tau_target)
+            return t, v, n + 1, stuck
+
+        t, values, steps, _ = jax.lax.while_loop(
+            lambda c: (c[0] < tau_target) & ~c[3], body, (tau, values, jnp.int32(0), False)
         )
-        return values, steps
+        return values, t, steps
 
     return advance
 
@@ -226,11 +227,10 @@ def solve(
     bar = _progress(progress, times[-1])
     start = _time.perf_counter()
     for t0, t1 in zip(times[:-1], times[1:], strict=True):
-        values, n = advance(values, jnp.float32(t0), jnp.float32(t1))
-        values.block_until_ready()
-        if not bool(jnp.all(jnp.isfinite(values))):
+        values, reached, n = advance(values, jnp.float32(t0), jnp.float32(t1))
+        if float(reached) < np.float32(t1) or not bool(jnp.all(jnp.isfinite(values))):
             raise SolverDivergedError(
-                f"values became non-finite before time-to-go {t1:g} s: the CFL number "
+                f"values or step sizes became non-finite before time-to-go {t1:g} s: the CFL number "
                 f"({settings.cfl}) may be too large for the {settings.scheme} scheme, or the "
                 "dynamics' partial bounds are unbounded or wrong on this grid"
             )

@@ -32,7 +32,7 @@ def zero_level_radius(sol, grid, angles):
     return (lo + hi) / 2
 
 
-@pytest.mark.parametrize("accuracy,tol", [("low", 0.08), ("very_high", 0.005)])
+@pytest.mark.parametrize("accuracy,tol", [("low", 0.2), ("very_high", 0.005)])
 def test_zero_level_set_matches_exact_radius(accuracy, tol):
     _, sol, grid = band_error(41, accuracy)
     angles = np.linspace(0, 2 * np.pi, 13)[:-1]

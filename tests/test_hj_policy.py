@@ -64,7 +64,7 @@ def test_evader_outside_the_tube_stays_free(policy):
 
 
 def test_evader_inside_the_tube_is_caught_near_its_time_to_capture(policy):
-    x0 = np.array([[3.0, 1.0, 0.5]])
+    x0 = np.array([[2.0, 1.0, 0.5]])
     ttc = float(policy.time_to_capture(x0)[0])
     assert 0.5 < ttc < HORIZON - 1
     dist = play(policy, x0[0], ttc + 0.6)
@@ -83,8 +83,13 @@ def test_numpy_and_torch_give_the_same_controls_without_recompiling(policy):
     np.testing.assert_array_equal(u_np, u_t.numpy())
     d_t = policy.evader(torch.from_numpy(x), 2.0)
     assert d_t.shape == (256, 2)
+    compiled = policy._controls._cache_size()
+    for _ in range(3):  # no compilation and no copy of the tube per call
+        policy.pursuer(x, tau)
+        policy.pursuer(torch.from_numpy(x), torch.from_numpy(tau))
+        policy.evader(torch.from_numpy(x), 2.0)
+    assert policy._controls._cache_size() == compiled
     assert policy.values is values_before
-    assert policy._controls._cache_size() == 2  # one per input signature, none per call
 
 
 def test_controls_respect_the_bounds(policy):

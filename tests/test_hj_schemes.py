@@ -7,7 +7,7 @@ from hj_reachability import boundary_conditions as hj_bc
 from hj_reachability.finite_differences import upwind_first as hj_fd
 
 import hjreach
-from hjreach.schemes import get_scheme
+from hjreach.schemes import Differences, get_scheme
 
 TWINS = {
     "first_order": hj_fd.first_order,
@@ -21,10 +21,7 @@ def ours_1d(name, values, h):
     grid = hjreach.Grid((0.0,), (h * len(values),), (len(values),), (True,))
     scheme = get_scheme(name)
     k = scheme.width
-    padded = grid.pad(jnp.asarray(values), 0, k)
-    diffs = jnp.diff(padded) / h
-    n = len(values)
-    return scheme.derivatives(lambda j: diffs[k + j : k + j + n])
+    return scheme.derivatives(Differences(grid.pad(jnp.asarray(values), 0, k), 0, k, h))
 
 
 @pytest.mark.parametrize("name", list(TWINS))
