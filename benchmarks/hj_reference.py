@@ -74,11 +74,20 @@ def reference_settings(accuracy: str, mode: str = "tube"):
     return hj.SolverSettings.with_accuracy(accuracy, hamiltonian_postprocessor=post)
 
 
-def reference_solve(game, grid: hjreach.Grid, times, accuracy: str, mode: str = "tube"):
-    """hj_reachability's values at the time-to-go in `times`, shape (len(times), *grid.shape)."""
+def reference_solve(
+    game, grid: hjreach.Grid, times, accuracy: str, mode: str = "tube", perturbation: float = 0.0
+):
+    """hj_reachability's values at the time-to-go in `times`, shape (len(times), *grid.shape).
+
+    `perturbation` scales the initial values by 1 + perturbation * N(0, 1) (seed 0): the
+    float32 round-off floor of a long solve is the reference's disagreement with itself."""
     hgrid = reference_grid(grid)
     target = game.default_target()
-    values0 = jnp.asarray(target.signed_distance(np.asarray(hgrid.states)), jnp.float32)
+    values0 = target.signed_distance(np.asarray(hgrid.states, np.float64))
+    if perturbation:
+        noise = np.random.default_rng(0).standard_normal(values0.shape)
+        values0 = values0 * (1 + perturbation * noise)
+    values0 = jnp.asarray(values0, jnp.float32)
     out = hj.solve(
         reference_settings(accuracy, mode),
         reference_dynamics(game),
