@@ -60,8 +60,7 @@ def peak_gflops() -> tuple[float, str]:
     return peak, f"{cores} cores x 2 FMA x {lanes} lanes x 2 flop x {mhz:.0f} MHz"
 
 
-def unicycle_rows(shape, extent, horizon, accuracies, repeats, with_reference=True,
-                  ref_repeats=1):
+def unicycle_rows(shape, extent, horizon, accuracies, repeats, with_reference=True, ref_repeats=1):
     game = hjreach.RelativeUnicycleGame()
     grid = hjreach.RelativeUnicycleGame.default_grid(shape, extent)
     times = [0.0, horizon]

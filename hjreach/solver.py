@@ -231,7 +231,8 @@ def solve(
         if float(reached) < np.float32(t1) or not bool(jnp.all(jnp.isfinite(values))):
             raise SolverDivergedError(
                 f"values or step sizes became non-finite before time-to-go {t1:g} s: the CFL "
-                f"number ({settings.cfl}) may be too large for the {settings.scheme} scheme, or the "
+                f"number ({settings.cfl}) may be too large for the {settings.scheme} scheme, "
+                "or the "
                 "dynamics' partial bounds are unbounded or wrong on this grid"
             )
         out.append(np.asarray(values))
