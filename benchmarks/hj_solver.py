@@ -96,14 +96,20 @@ def unicycle_rows(shape, extent, horizon, accuracies, repeats, with_reference=Tr
             ref_s, ref = _best_of(lambda a=acc: reference_solve(game, grid, times, a), ref_repeats)
             ref = ref[-1]
             band = np.abs(ref) < 1
+            # Extrapolating "away from zero" flips with the sign of V at the edge, so where the
+            # zero level reaches the box the edge nodes amplify round-off; report both.
+            k = hjreach.solver.get_scheme(settings.scheme).width
+            interior = np.zeros_like(band)
+            interior[k:-k, k:-k, :] = True
             perturbed = reference_solve(game, grid, times, acc, perturbation=1e-7)[-1]
             row.update(
                 reference_s=round(ref_s, 3),
                 reference_ns_per_point_step=round(ref_s / steps / grid.size * 1e9, 2),
                 speedup=round(ref_s / ours_s, 2),
-                max_abs_diff=float(np.abs(ours - ref)[band].max()),
+                max_abs_diff=float(np.abs(ours - ref)[band & interior].max()),
+                max_abs_diff_band_with_edges=float(np.abs(ours - ref)[band].max()),
                 max_abs_diff_all=float(np.abs(ours - ref).max()),
-                reference_roundoff_floor=float(np.abs(perturbed - ref)[band].max()),
+                reference_roundoff_floor=float(np.abs(perturbed - ref)[band & interior].max()),
             )
         rows.append(row)
         print(row, flush=True)
@@ -176,7 +182,8 @@ def markdown(uni, large, acc_rows, best, ref_s, ref_err, peak, peak_text) -> str
         "",
         f"Machine: {report.machine()}; jax {jax.__version__}. Both solvers on the same grid, "
         "scheme, integrator, global Lax-Friedrichs dissipation, CFL 0.75, tube mode; "
-        "compilation excluded for both; values compared in the band |V| < 1. Over a long "
+        "compilation excluded for both; values compared in the band |V| < 1 away from the "
+        "scheme's width of edge nodes (and with them, next column). Over a long "
         "horizon WENO amplifies float32 round-off: the last column is the reference's own "
         "disagreement after a 1e-7 relative perturbation of its initial values, the floor "
         "that any second implementation can reach.",
@@ -186,9 +193,9 @@ def markdown(uni, large, acc_rows, best, ref_s, ref_err, peak, peak_text) -> str
         "## Relative-unicycle game, every accuracy level",
         "",
         "| accuracy | grid | horizon [s] | steps | ours [s] | reference [s] | speedup | ours "
-        "ns/pt/step | ref ns/pt/step | GFLOP/s (% peak) | max abs diff | reference vs itself "
-        "perturbed by 1e-7 |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "ns/pt/step | ref ns/pt/step | GFLOP/s (% peak) | max abs diff | same, edge nodes "
+        "included | reference vs itself perturbed by 1e-7 |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in uni:
         lines.append(
@@ -196,7 +203,8 @@ def markdown(uni, large, acc_rows, best, ref_s, ref_err, peak, peak_text) -> str
             f"{r['ours_s']:.2f} | {r['reference_s']:.2f} | **{r['speedup']:.1f}x** | "
             f"{r['ours_ns_per_point_step']:.1f} | {r['reference_ns_per_point_step']:.1f} | "
             f"{r['ours_gflops']:.1f} ({100 * r['ours_gflops'] / peak:.1f} %) | "
-            f"{r['max_abs_diff']:.1e} | {r['reference_roundoff_floor']:.1e} |"
+            f"{r['max_abs_diff']:.1e} | {r['max_abs_diff_band_with_edges']:.1e} | "
+            f"{r['reference_roundoff_floor']:.1e} |"
         )
     if large:
         r = large

@@ -126,6 +126,32 @@ class Grid:
         right = last + hi_step * dist
         return jnp.concatenate([left, values, right], axis=axis)
 
+    def padded_differences(self, values: jnp.ndarray, axis: int, width: int) -> jnp.ndarray:
+        """Divided differences of `pad(values, axis, width)` along `axis` (n + 2 width - 1 of
+        them), formed straight from `values`: the ghost cells of an extrapolating boundary have
+        constant differences, so the padded array itself is never built."""
+        n = values.shape[axis]
+        inv_h = 1.0 / self.spacings[axis]
+
+        def take(start, stop):
+            return jax.lax.slice_in_dim(values, start, stop, 1, axis)
+
+        if self.periodic[axis]:
+            wrapped = jnp.concatenate([take(n - width, n), values, take(0, width)], axis=axis)
+            return jnp.diff(wrapped, axis=axis) * inv_h
+        first, second = take(0, 1), take(1, 2)
+        last, before = take(n - 1, n), take(n - 2, n - 1)
+        if self.boundary == "extrapolate":
+            lo_step, hi_step = second - first, last - before
+        else:
+            lo_step = -jnp.sign(first) * jnp.abs(second - first)
+            hi_step = jnp.sign(last) * jnp.abs(last - before)
+        reps = [width if j == axis else 1 for j in range(values.ndim)]
+        left = jnp.tile(lo_step, reps)
+        right = jnp.tile(hi_step, reps)
+        inner = take(1, n) - take(0, n - 1)
+        return jnp.concatenate([left, inner, right], axis=axis) * inv_h
+
     def central_gradient(self, values: jnp.ndarray) -> jnp.ndarray:
         """Central differences (one-sided on non-periodic edges); last axis is the dimension."""
         grads = []

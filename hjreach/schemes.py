@@ -16,16 +16,17 @@ WENO_EPS = 1e-6
 
 
 class Differences:
-    """Divided differences of a padded array along one axis, aligned with the nodes.
+    """Divided differences of a padded array along one axis (`Grid.padded_differences`),
+    aligned with the nodes.
 
     d(j) is (phi[i+j+1] - phi[i+j]) / h on nodes 0..n-1; d(j, 1) on nodes 0..n, and
     head / tail cut such an (n+1)-node array to nodes 0..n-1 / 1..n.
     """
 
-    def __init__(self, padded, axis: int, width: int, spacing: float):
-        self.diffs = jnp.diff(padded, axis=axis) * (1.0 / spacing)
+    def __init__(self, diffs, axis: int, width: int):
+        self.diffs = diffs  # n + 2 width - 1 divided differences along `axis`
         self.axis, self.k = axis, width
-        self.n = padded.shape[axis] - 2 * width
+        self.n = diffs.shape[axis] - 2 * width + 1
 
     def __call__(self, j: int, extra: int = 0):
         start = self.k + j

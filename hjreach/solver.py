@@ -110,7 +110,7 @@ def make_rate(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
     global_alpha = global_partial_bounds(game, x)
 
     def derivatives(values, axis):
-        return scheme.derivatives(Differences(grid.pad(values, axis, k), axis, k, h[axis]))
+        return scheme.derivatives(Differences(grid.padded_differences(values, axis, k), axis, k))
 
     def rate(values):
         left, right = zip(*(derivatives(values, a) for a in range(grid.ndim)), strict=True)

@@ -21,7 +21,7 @@ def ours_1d(name, values, h):
     grid = hjreach.Grid((0.0,), (h * len(values),), (len(values),), (True,))
     scheme = get_scheme(name)
     k = scheme.width
-    return scheme.derivatives(Differences(grid.pad(jnp.asarray(values), 0, k), 0, k, h))
+    return scheme.derivatives(Differences(grid.padded_differences(jnp.asarray(values), 0, k), 0, k))
 
 
 @pytest.mark.parametrize("name", list(TWINS))
@@ -51,6 +51,16 @@ def test_order_of_accuracy_on_smooth_data(name, order):
         )
     rate = np.log2(errors[0] / errors[1])
     assert rate >= order - 0.3, (errors, rate)
+
+
+def test_padded_differences_equal_differences_of_the_padded_array():
+    for periodic in (False, True):
+        grid = hjreach.Grid((0.0, 0.0), (1.0, 2 * np.pi), (7, 9), (False, periodic))
+        v = jnp.asarray(np.random.default_rng(0).normal(size=(7, 9)), jnp.float32)
+        for axis in (0, 1):
+            direct = grid.padded_differences(v, axis, 3)
+            padded = jnp.diff(grid.pad(v, axis, 3), axis=axis) / grid.spacings[axis]
+            np.testing.assert_allclose(direct, padded, atol=1e-5)
 
 
 def test_extrapolate_away_from_zero_padding():
