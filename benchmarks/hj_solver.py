@@ -24,6 +24,7 @@ import numpy as np
 import hjreach
 from benchmarks import report
 from benchmarks.hj_reference import reference_solve
+from hjreach.schemes import get_scheme
 from hjreach.solver import compiled_advance, make_rate
 
 
@@ -98,7 +99,7 @@ def unicycle_rows(shape, extent, horizon, accuracies, repeats, with_reference=Tr
             band = np.abs(ref) < 1
             # Extrapolating "away from zero" flips with the sign of V at the edge, so where the
             # zero level reaches the box the edge nodes amplify round-off; report both.
-            k = hjreach.solver.get_scheme(settings.scheme).width
+            k = get_scheme(settings.scheme).width
             interior = np.zeros_like(band)
             interior[k:-k, k:-k, :] = True
             perturbed = reference_solve(game, grid, times, acc, perturbation=1e-7)[-1]
