@@ -193,17 +193,27 @@ class Grid:
             weights.append(jnp.stack([1.0 - w1, w1], -1))
         return indices, weights
 
+    def corners(self, states) -> tuple[jnp.ndarray, jnp.ndarray]:
+        """Flat (row-major) node indices and weights of the 2^ndim cell corners around each
+        state, each (..., 2^ndim): multilinear interpolation is then one gather and a sum."""
+        indices, weights = self.cell_weights(states)
+        flat, weight, stride = None, None, 1
+        for dim in reversed(range(self.ndim)):
+            ix, wt = indices[dim] * stride, weights[dim]
+            if flat is None:
+                flat, weight = ix, wt
+            else:
+                batch = ix.shape[:-1]
+                flat = (ix[..., :, None] + flat[..., None, :]).reshape(*batch, -1)
+                weight = (wt[..., :, None] * weight[..., None, :]).reshape(*batch, -1)
+            stride *= self.shape[dim]
+        return flat, weight
+
     def interpolate(self, values, states) -> jnp.ndarray:
         """Multilinear interpolation of `values` (grid shape + trailing dims) at `states`."""
         values = jnp.asarray(values)
-        indices, weights = self.cell_weights(states)
-        batch = indices[0].shape[:-1]
         trailing = values.shape[self.ndim :]
-        out = jnp.zeros(batch + trailing, values.dtype)
-        for corner in np.ndindex(*(2,) * self.ndim):
-            idx = tuple(ix[..., c] for ix, c in zip(indices, corner, strict=True))
-            w = 1.0
-            for wt, c in zip(weights, corner, strict=True):
-                w = w * wt[..., c]
-            out = out + w.reshape(batch + (1,) * len(trailing)) * values[idx]
-        return out
+        flat, weight = self.corners(states)
+        table = values.reshape((self.size,) + trailing)
+        w = weight.reshape(weight.shape + (1,) * len(trailing))
+        return jnp.sum(w * table[flat], axis=weight.ndim - 1)

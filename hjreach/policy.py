@@ -94,21 +94,16 @@ class GamePolicy:
         return i0, i1, w1
 
     def _interp_in_time(self, table, times, x, tau):
+        """Linear in time-to-go, multilinear in space: one gather of 2 * 2^n table rows."""
         i0, i1, w1 = self._time_weights(times, tau)
-        indices, weights = self.grid.cell_weights(x)
-        out = 0.0
-        for corner in np.ndindex(*(2,) * self.grid.ndim):
-            idx = tuple(ix[..., c] for ix, c in zip(indices, corner, strict=True))
-            w = 1.0
-            for wt, c in zip(weights, corner, strict=True):
-                w = w * wt[..., c]
-            a, b = table[(i0, *idx)], table[(i1, *idx)]
-            if a.ndim > w.ndim:
-                w, w1_ = w[..., None], w1[..., None]
-            else:
-                w1_ = w1
-            out = out + w * ((1 - w1_) * a + w1_ * b)
-        return out
+        flat, weight = self.grid.corners(x)
+        size = self.grid.size
+        rows = jnp.concatenate([i0[..., None] * size + flat, i1[..., None] * size + flat], -1)
+        w = jnp.concatenate([(1 - w1)[..., None] * weight, w1[..., None] * weight], -1)
+        trailing = table.shape[1 + self.grid.ndim :]
+        flat_table = table.reshape((-1,) + trailing)
+        w = w.reshape(w.shape + (1,) * len(trailing))
+        return jnp.sum(w * flat_table[rows], axis=x.ndim - 1)
 
     def _value_impl(self, values, times, x, tau):
         return self._interp_in_time(values, times, x, tau)
