@@ -1,0 +1,43 @@
+"""Evader policies for the pursuit-evasion world, behind one registry.
+
+    import evaders
+    ev = evaders.make("dubins")              # or "package.module:ClassName"
+    evaders.names()                          # ['dubins', 'fov-evader', 'marl', 'random', ...]
+
+The interface (bind / reset / act / plan) is documented in evaders.base.
+"""
+
+from evaders.base import Evader, EvaderObs, PlannedEvader, ReactiveEvader, WorldSpec
+from evaders.checks import ConfigError
+from evaders.dubins import DubinsEvader
+from evaders.fov import FovEvader
+from evaders.marl import MarlEvader
+from evaders.random import RandomEvader
+from evaders.registry import EVADERS, Registry, UnknownNameError, make, names, register
+from evaders.straight import StraightEvader
+
+register("random", RandomEvader)
+register("dubins", DubinsEvader)
+register("straight", StraightEvader)
+register("fov-evader", FovEvader)
+register("marl", MarlEvader)
+
+__all__ = [
+    "EVADERS",
+    "ConfigError",
+    "DubinsEvader",
+    "Evader",
+    "EvaderObs",
+    "FovEvader",
+    "MarlEvader",
+    "PlannedEvader",
+    "RandomEvader",
+    "ReactiveEvader",
+    "Registry",
+    "StraightEvader",
+    "UnknownNameError",
+    "WorldSpec",
+    "make",
+    "names",
+    "register",
+]

@@ -1,0 +1,76 @@
+"""Name -> factory registries, for evaders here and for pursuers in learning/.
+
+``make`` also accepts "package.module:ClassName" so a user's class plugs in without editing the
+package; it is imported and called with the same keyword parameters.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from typing import Any
+
+
+class UnknownNameError(ValueError):
+    """An unregistered name was asked for."""
+
+
+class Registry:
+    def __init__(self, kind: str):
+        self.kind = kind
+        self._factories: dict[str, Callable[..., Any]] = {}
+
+    def register(self, name: str, factory: Callable[..., Any], *, overwrite: bool = False) -> None:
+        if not isinstance(name, str) or not name or ":" in name:
+            raise ValueError(
+                f"{self.kind} name must be a non-empty string without ':', got {name!r}"
+            )
+        if name in self._factories and not overwrite:
+            raise ValueError(f"{self.kind} {name!r} is already registered")
+        self._factories[name] = factory
+
+    def names(self) -> list[str]:
+        return sorted(self._factories)
+
+    def resolve(self, name: str) -> Callable[..., Any]:
+        if ":" in name:
+            module_name, _, attr = name.partition(":")
+            try:
+                module = importlib.import_module(module_name)
+            except ImportError as e:
+                raise UnknownNameError(
+                    f"cannot import module {module_name!r} for {self.kind} {name!r}: {e}"
+                ) from None
+            try:
+                return getattr(module, attr)
+            except AttributeError:
+                raise UnknownNameError(
+                    f"module {module_name!r} has no attribute {attr!r} (from {self.kind} {name!r})"
+                ) from None
+        try:
+            return self._factories[name]
+        except KeyError:
+            raise UnknownNameError(
+                f"unknown {self.kind} {name!r}; known: {', '.join(self.names())} "
+                f"(or 'package.module:ClassName')"
+            ) from None
+
+    def make(self, name: str, **params: Any) -> Any:
+        return self.resolve(name)(**params)
+
+
+EVADERS = Registry("evader")
+
+
+def register(name: str, factory: Callable[..., Any], *, overwrite: bool = False) -> None:
+    """Register an evader factory (a class or function taking keyword parameters)."""
+    EVADERS.register(name, factory, overwrite=overwrite)
+
+
+def make(name: str, **params: Any):
+    """Build an evader by registered name or "package.module:ClassName"."""
+    return EVADERS.make(name, **params)
+
+
+def names() -> list[str]:
+    return EVADERS.names()

@@ -1,0 +1,1 @@
+"""The pursuit-evasion world, sensing, scripted pursuers and evaluation (torch)."""

@@ -1,0 +1,422 @@
+"""The batched pursuit-evasion world (SPEC "World").
+
+N environments step together: a pursuer and an evader unicycle with the SPEC bounds, commands
+held for dt = 0.2 s and integrated exactly along their arcs, 100-step episodes, capture when the
+distance after a step is below capture_radius, and the pursuer reward -0.2 d^2 per step +20 on
+capture. Training mode resets finished environments automatically; evaluation mode
+(auto_reset=False) starts from given initial conditions and freezes each environment once it is
+done.
+
+The global frame of an episode is the pursuer's initial frame: the pursuer spawns at the origin
+facing +x and the evader at range r ~ U[2, 6] and bearing ~ U[-pi, pi], facing away from it.
+
+Observations are views into buffers the next step overwrites: clone what you keep.
+Internally poses are (3, 2, N) = ([x, y, theta], [pursuer, evader], env) so every kinematic
+operation is one contiguous elementwise kernel for both agents.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import Tensor
+
+import evaders as evaders_pkg
+from evaders.base import Evader, EvaderObs, SamplePool, WorldSpec, as_indices
+from evaders.checks import ConfigError, check_choice, check_int, check_interval, check_number
+from evaders.unicycle import (
+    EVADER_LIMITS,
+    PURSUER_LIMITS,
+    UnicycleLimits,
+    wrap_angle,
+    wrap_angle_,
+)
+from learning.sensing import Detector, KalmanFilter, SensingConfig
+
+DTYPES = {"float32": torch.float32, "float64": torch.float64}
+
+
+def _limits(owner: str, field_name: str, value) -> UnicycleLimits:
+    if isinstance(value, UnicycleLimits):
+        return value
+    if isinstance(value, dict):
+        return UnicycleLimits(**value)
+    raise ConfigError(f"{owner}.{field_name} = {value!r} must be UnicycleLimits or a dict")
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    num_envs: int = 4096
+    dt: float = 0.2  # [s] one high-level step
+    episode_steps: int = 100
+    capture_radius: float = 0.8  # [m] captured when distance < capture_radius
+    pursuer: UnicycleLimits = field(default_factory=lambda: PURSUER_LIMITS)
+    evader: UnicycleLimits = field(default_factory=lambda: EVADER_LIMITS)
+    spawn_radius: tuple[float, float] = (2.0, 6.0)  # [m]
+    spawn_bearing: tuple[float, float] = (-math.pi, math.pi)  # [rad] in the pursuer's frame
+    distance_penalty: float = 0.2  # reward -distance_penalty * d^2 per step
+    capture_bonus: float = 20.0
+    future_steps: int = 8  # privileged future length; 0 turns it off (faster)
+    future_stride: int = 1  # steps between privileged future samples
+    lag_tau: float = 0.0  # [s] legged-like first-order lag on pursuer commands; 0 = ideal
+    auto_reset: bool = True  # False: evaluation, each env stops once done
+    stagger_start: bool = False  # spread the first episode's clocks so resets are not in lockstep
+    seed: int = 0
+    device: str = "cpu"
+    dtype: str = "float32"
+
+    def __post_init__(self) -> None:
+        c = "WorldConfig"
+        check_int(c, "num_envs", self.num_envs, 1)
+        check_number(c, "dt", self.dt, 0.0, 10.0, lo_open=True)
+        check_int(c, "episode_steps", self.episode_steps, 1)
+        check_number(c, "capture_radius", self.capture_radius, 0.0, math.inf, lo_open=True)
+        object.__setattr__(self, "pursuer", _limits(c, "pursuer", self.pursuer))
+        object.__setattr__(self, "evader", _limits(c, "evader", self.evader))
+        r = check_interval(c, "spawn_radius", self.spawn_radius, 0.0, 1e6)
+        object.__setattr__(self, "spawn_radius", r)
+        if r[0] < self.capture_radius:
+            raise ConfigError(
+                f"{c}.spawn_radius = {r} starts inside capture_radius = {self.capture_radius:g}; "
+                f"the low end must be >= capture_radius"
+            )
+        b = check_interval(c, "spawn_bearing", self.spawn_bearing, -math.pi, math.pi)
+        object.__setattr__(self, "spawn_bearing", b)
+        check_number(c, "distance_penalty", self.distance_penalty, 0.0, math.inf)
+        check_number(c, "capture_bonus", self.capture_bonus, -math.inf, math.inf)
+        check_int(c, "future_steps", self.future_steps, 0, 10_000)
+        check_int(c, "future_stride", self.future_stride, 1, 10_000)
+        check_number(c, "lag_tau", self.lag_tau, 0.0, math.inf)
+        check_choice(c, "dtype", self.dtype, tuple(DTYPES))
+        check_int(c, "seed", self.seed, 0)
+
+    @property
+    def horizon_s(self) -> float:
+        return self.dt * self.episode_steps
+
+
+def child_seeds(seed: int, n: int) -> list[int]:
+    """Independent seeds for the world's random streams (spawn, evader, sensing)."""
+    return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(n)]
+
+
+class Observation:
+    """What the pursuer side gets each step (all (N, ...) views into env buffers).
+
+    rel: true evader state in the pursuer's frame (px, py, theta_rel); step: int steps so far;
+    time_to_go: T - t [s]; future: (N, K, 3) the evader's next K planned states in the pursuer's
+    current frame (pursuer held still), or None; estimate / var / detected: the Kalman mean
+    (N, 3), the covariance diagonal (N, 3) and this step's detection flags, or None without
+    sensing; cov: the full (N, 3, 3) covariance, built on access.
+    """
+
+    __slots__ = ("rel", "step", "time_to_go", "future", "estimate", "var", "detected")
+
+    def __init__(self, rel, step, time_to_go, future=None, estimate=None, var=None, detected=None):
+        self.rel = rel
+        self.step = step
+        self.time_to_go = time_to_go
+        self.future = future
+        self.estimate = estimate
+        self.var = var
+        self.detected = detected
+
+    @property
+    def cov(self) -> Tensor | None:
+        return None if self.var is None else torch.diag_embed(self.var)
+
+
+class PursuitEvasionEnv:
+    def __init__(
+        self,
+        config: WorldConfig | None = None,
+        evader: Evader | str = "random",
+        sensing: SensingConfig | None = None,
+        **evader_params,
+    ):
+        self.config = cfg = config or WorldConfig()
+        self.n = n = cfg.num_envs
+        self.device = torch.device(cfg.device)
+        self.dtype = DTYPES[cfg.dtype]
+        kw = dict(device=self.device, dtype=self.dtype)
+        spawn_seed, evader_seed, sensing_seed = child_seeds(cfg.seed, 3)
+        self.generator = torch.Generator(device=self.device).manual_seed(spawn_seed)
+
+        self.evader = (
+            evaders_pkg.make(evader, **evader_params) if isinstance(evader, str) else evader
+        )
+        self.future_horizon = cfg.future_steps * cfg.future_stride
+        self.evader.bind(
+            WorldSpec(
+                num_envs=n,
+                dt=cfg.dt,
+                episode_steps=cfg.episode_steps,
+                plan_steps=self.future_horizon,
+                limits=cfg.evader,
+                pursuer_limits=cfg.pursuer,
+                device=self.device,
+                dtype=self.dtype,
+                seed=evader_seed,
+            )
+        )
+
+        self.sensing = sensing
+        if sensing is not None:
+            g = torch.Generator(device=self.device).manual_seed(sensing_seed)
+            self.detector = Detector(sensing.detector, n, generator=g, **kw)
+            self.kf = KalmanFilter(sensing.kalman, n, cfg.dt, **kw)
+            self._kf_u = torch.zeros(3, n, **kw)  # [vx, vy = 0, w]
+
+        # state, and scratch reused every step; the views are taken once since every slice
+        # costs a dispatch and the buffers are never reallocated
+        self.pose = torch.zeros(3, 2, n, **kw)  # ([x, y, theta], [pursuer, evader], env)
+        self.u = torch.zeros(2, 2, n, **kw)  # ([v, w], [pursuer, evader], env)
+        self.step_count = torch.zeros(n, dtype=torch.long, device=self.device)
+        bounds = [[cfg.pursuer.v, cfg.evader.v], [cfg.pursuer.w, cfg.evader.w]]
+        b = torch.tensor(bounds, **kw)
+        self._lo, self._hi = b[..., :1].contiguous(), b[..., 1:].contiguous()
+        self._alpha = 1.0 - math.exp(-cfg.dt / cfg.lag_tau) if cfg.lag_tau > 0 else 1.0
+        self._vel = torch.zeros(2, n, **kw)  # lagged pursuer [v, w]
+        self._scratch = torch.zeros(4, 2, n, **kw)
+        self._dxy = torch.zeros(2, n, **kw)
+        self.distance2 = torch.zeros(n, **kw)
+        self.reward = torch.zeros(n, **kw)
+        self.captured = torch.zeros(n, dtype=torch.bool, device=self.device)
+        self.truncated = torch.zeros_like(self.captured)
+        self.done = torch.zeros_like(self.captured)
+        self._rel_t = torch.zeros(3, n, **kw)
+        self._trig = torch.zeros(2, n, **kw)  # cos, sin of the pursuer heading
+        self._ttg = torch.zeros(n, **kw)
+        k = cfg.future_steps
+        self._future_t = torch.zeros(3, k, n, **kw) if k else None  # ([x, y, th], step, env)
+        self._fut_scratch = torch.zeros(4, self.future_horizon, n, **kw) if k else None
+        self._fut_xy = torch.zeros(self.future_horizon, 2, n, **kw) if k else None
+        self._started = False
+        self._spawns = SamplePool(lambda k: (self.sample_initial(k).T,), max(64, n // 8))
+        self._views()
+
+    def _views(self) -> None:
+        p, u = self.pose, self.u
+        self._x, self._y, self._th = p[0], p[1], p[2]
+        self._xp, self._xe, self._yp, self._ye = p[0, 0], p[0, 1], p[1, 0], p[1, 1]
+        self._thp, self._the = p[2, 0], p[2, 1]
+        self._up, self._ue, self._v, self._w = u[:, 0], u[:, 1], u[0], u[1]
+        self._dx, self._dy = self._dxy[0], self._dxy[1]
+        self._c, self._s = self._trig[0], self._trig[1]
+        self._px, self._py, self._pth = self._rel_t[0], self._rel_t[1], self._rel_t[2]
+
+    # ------------------------------------------------------------------ views
+    @property
+    def pursuer_state(self) -> Tensor:
+        """(N, 3) global [x, y, theta] of the pursuers (a view)."""
+        return self.pose[:, 0].T
+
+    @property
+    def evader_state(self) -> Tensor:
+        return self.pose[:, 1].T
+
+    @property
+    def rel(self) -> Tensor:
+        """(N, 3) true evader state in the pursuer's frame (a view)."""
+        return self._rel_t.T
+
+    @property
+    def future(self) -> Tensor | None:
+        """(N, K, 3) privileged future (a view), or None when future_steps = 0."""
+        return None if self._future_t is None else self._future_t.permute(2, 1, 0)
+
+    def evader_obs(self) -> EvaderObs:
+        return EvaderObs(
+            self.pose[:, 0].T,
+            self.pose[:, 1].T,
+            self.step_count,
+            self.config.dt,
+            self.config.horizon_s,
+        )
+
+    def observation(self) -> Observation:
+        if self.sensing is None:
+            return Observation(self.rel, self.step_count, self._ttg, self.future)
+        return Observation(
+            self.rel,
+            self.step_count,
+            self._ttg,
+            self.future,
+            self.kf.mean,
+            self.kf.var,
+            self.detector.visible,
+        )
+
+    # ------------------------------------------------------------------ reset
+    def sample_initial(self, k: int) -> Tensor:
+        """k SPEC spawns as evader states in the pursuer's frame (k, 3), facing away."""
+        cfg, g = self.config, self.generator
+        u = torch.rand(2, k, generator=g, device=self.device, dtype=torch.float64)
+        r = cfg.spawn_radius[0] + (cfg.spawn_radius[1] - cfg.spawn_radius[0]) * u[0]
+        b = cfg.spawn_bearing[0] + (cfg.spawn_bearing[1] - cfg.spawn_bearing[0]) * u[1]
+        return torch.stack((r * torch.cos(b), r * torch.sin(b), wrap_angle(b)), -1).to(self.dtype)
+
+    def reset(self, ids: Tensor | None = None, initial: Tensor | None = None) -> Observation:
+        """Start new episodes in `ids` (all when None; an index tensor or a boolean mask) from
+        `initial` (k, 3) relative evader states, or from fresh SPEC spawns. Returns the
+        observation of the whole batch."""
+        idx = as_indices(ids, self.n, self.device)
+        self._reset_ids(idx, initial)
+        if ids is None and self.config.stagger_start and not self._started:
+            self.step_count.copy_(
+                torch.randint(
+                    0,
+                    self.config.episode_steps,
+                    (self.n,),
+                    generator=self.generator,
+                    device=self.device,
+                )
+            )
+        self._started = True
+        self.done[idx] = False
+        self._relative(recompute_offsets=True)
+        self._observe_extras()
+        return self.observation()
+
+    def _reset_ids(self, idx: Tensor, initial: Tensor | None = None) -> None:
+        k = idx.numel()
+        if initial is None:
+            (rel0,) = self._spawns.draw(k)
+        else:
+            rel0 = torch.as_tensor(initial, device=self.device, dtype=self.dtype).reshape(k, 3).T
+        # the pursuer restarts at the origin facing +x, so the evader's global state is rel0
+        self.pose[:, 0, idx] = 0.0
+        self.pose[:, 1, idx] = rel0
+        self.step_count[idx] = 0
+        if self.config.lag_tau > 0:
+            self._vel[:, idx] = 0.0
+        self.evader.reset(idx)
+        if self.sensing is not None:
+            self.kf.reset(idx, rel0.T)
+            self.detector.visible[idx] = False
+
+    # ------------------------------------------------------------------ step
+    def step(self, action: Tensor):
+        """Advance every environment by one step.
+
+        action: (N, 2) pursuer commands [v, w], clamped to the pursuer's bounds.
+        Returns (obs, reward, done, info); info holds 'captured', 'truncated' (the terminal flags
+        of the episode that just ended, before any automatic reset) and 'distance2'.
+        """
+        cfg = self.config
+        u = self.u
+        self._up.copy_(action.T)
+        self._ue.copy_(self.evader.act(self.evader_obs()).T)
+        torch.clamp(u, self._lo, self._hi, out=u)
+        if cfg.lag_tau > 0:
+            self._vel.lerp_(self._up, self._alpha)
+            self._up.copy_(self._vel)
+        if not cfg.auto_reset:
+            u.mul_(~self.done)  # finished episodes stand still
+
+        self._integrate()
+
+        dx, dy, d2 = self._dx, self._dy, self.distance2
+        torch.sub(self._xe, self._xp, out=dx)
+        torch.sub(self._ye, self._yp, out=dy)
+        torch.mul(dx, dx, out=d2).addcmul_(dy, dy)
+        torch.lt(d2, cfg.capture_radius**2, out=self.captured)
+        torch.mul(d2, -cfg.distance_penalty, out=self.reward)
+        if cfg.auto_reset:
+            self.step_count.add_(1)
+            self.reward.add_(self.captured, alpha=cfg.capture_bonus)
+            torch.ge(self.step_count, cfg.episode_steps, out=self.truncated)
+            torch.logical_or(self.captured, self.truncated, out=self.done)
+        else:
+            active = ~self.done
+            self.step_count.add_(active)
+            self.captured.logical_and_(active)
+            self.reward.add_(self.captured, alpha=cfg.capture_bonus).mul_(active)
+            torch.ge(self.step_count, cfg.episode_steps, out=self.truncated)
+            self.truncated.logical_and_(active)
+            self.done.logical_or_(self.captured).logical_or_(self.truncated)
+
+        # the camera sees the state the step ended in, before any reset replaces it
+        if self.sensing is not None:
+            self._relative(recompute_offsets=False)
+            self._sense()
+        reset = cfg.auto_reset and bool(self.done.any())
+        if reset:
+            self._reset_ids(self.done.nonzero().squeeze(1))
+        if reset or self.sensing is None:
+            self._relative(recompute_offsets=reset)
+        self._observe_extras()
+        info = {"captured": self.captured, "truncated": self.truncated, "distance2": d2}
+        return self.observation(), self.reward, self.done, info
+
+    def _integrate(self) -> None:
+        """Exact arc step for both agents in place (see evaders.unicycle.arc_step)."""
+        dt = self.config.dt
+        h, chord, mid, trig = self._scratch
+        torch.mul(self._w, 0.5 * dt, out=h)
+        torch.sin(h, out=chord).div_(h).nan_to_num_(nan=1.0)  # sinc; 0/0 only at w = 0
+        chord.mul_(self._v).mul_(dt)
+        torch.add(self._th, h, out=mid)
+        self._x.addcmul_(chord, torch.cos(mid, out=trig))
+        self._y.addcmul_(chord, torch.sin(mid, out=trig))
+        wrap_angle_(self._th.add_(h, alpha=2.0))
+
+    def _relative(self, recompute_offsets: bool) -> None:
+        """The evader in the pursuer's frame, into _rel_t (and the offsets and trig reused by
+        the privileged future)."""
+        dx, dy, c, s = self._dx, self._dy, self._c, self._s
+        if recompute_offsets:
+            torch.sub(self._xe, self._xp, out=dx)
+            torch.sub(self._ye, self._yp, out=dy)
+        torch.cos(self._thp, out=c)
+        torch.sin(self._thp, out=s)
+        torch.mul(c, dx, out=self._px).addcmul_(s, dy)
+        torch.mul(c, dy, out=self._py).addcmul_(s, dx, value=-1.0)
+        wrap_angle_(torch.sub(self._the, self._thp, out=self._pth))
+
+    def _sense(self) -> None:
+        # the filter is driven by the velocities actually applied (vy = 0 for a unicycle)
+        self._kf_u[0].copy_(self._v[0])
+        self._kf_u[2].copy_(self._w[0])
+        y, seen = self.detector(self._rel_t)
+        self.kf.step(self._kf_u, y, seen)
+
+    def _observe_extras(self) -> None:
+        cfg = self.config
+        torch.mul(self.step_count, -cfg.dt, out=self._ttg).add_(cfg.horizon_s)
+        if self._future_t is not None:
+            self._privileged_future()
+
+    def _privileged_future(self) -> None:
+        """The evader's planned states in the pursuer's current frame (pursuer held still).
+
+        The same exact-arc chords as the step, summed over the horizon in (horizon, env)
+        layout; the running sums are explicit adds, which beat cumsum over a short outer dim.
+        """
+        cfg = self.config
+        dt, stride, n_h = cfg.dt, cfg.future_stride, self.future_horizon
+        plan = self.evader.plan(self.evader_obs(), n_h).permute(1, 2, 0)  # (horizon, 2, N)
+        v, w = plan[:, 0], plan[:, 1]
+        h, chord, th, trig = self._fut_scratch
+        xy = self._fut_xy  # (horizon, 2, N) position offsets
+        torch.mul(w, 0.5 * dt, out=h)
+        torch.sin(h, out=chord).div_(h).nan_to_num_(nan=1.0).mul_(v).mul_(dt)
+        torch.mul(h, 2.0, out=th)
+        th[0].add_(self._the)
+        for k in range(1, n_h):
+            th[k].add_(th[k - 1])  # heading after step k
+        torch.sub(th, h, out=trig)  # mid-step heading
+        torch.mul(torch.cos(trig), chord, out=xy[:, 0])
+        torch.mul(torch.sin(trig), chord, out=xy[:, 1])
+        xy[0].add_(self._dxy)  # start from the evader's offset to the pursuer
+        for k in range(1, n_h):
+            xy[k].add_(xy[k - 1])
+        sel = slice(stride - 1, None, stride)
+        x, y, th = xy[sel, 0], xy[sel, 1], th[sel]
+        fx, fy, fth = self._future_t
+        torch.mul(x, self._c, out=fx).addcmul_(y, self._s)
+        torch.mul(y, self._c, out=fy).addcmul_(x, self._s, value=-1.0)
+        wrap_angle_(torch.sub(th, self._thp, out=fth))
