@@ -103,6 +103,15 @@ def child_seeds(seed: int, n: int) -> list[int]:
     return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(n)]
 
 
+def spawn(config: WorldConfig, k: int, generator: torch.Generator) -> Tensor:
+    """k SPEC spawns (k, 3) float64: the evader's state in the pursuer's frame, r ~ U[spawn_radius],
+    bearing ~ U[spawn_bearing], facing away from the pursuer (heading = bearing)."""
+    u = torch.rand(2, k, generator=generator, device=generator.device, dtype=torch.float64)
+    r = config.spawn_radius[0] + (config.spawn_radius[1] - config.spawn_radius[0]) * u[0]
+    b = config.spawn_bearing[0] + (config.spawn_bearing[1] - config.spawn_bearing[0]) * u[1]
+    return torch.stack((r * torch.cos(b), r * torch.sin(b), wrap_angle(b)), -1)
+
+
 class Observation:
     """What the pursuer side gets each step (all (N, ...) views into env buffers).
 
@@ -253,11 +262,7 @@ class PursuitEvasionEnv:
     # ------------------------------------------------------------------ reset
     def sample_initial(self, k: int) -> Tensor:
         """k SPEC spawns as evader states in the pursuer's frame (k, 3), facing away."""
-        cfg, g = self.config, self.generator
-        u = torch.rand(2, k, generator=g, device=self.device, dtype=torch.float64)
-        r = cfg.spawn_radius[0] + (cfg.spawn_radius[1] - cfg.spawn_radius[0]) * u[0]
-        b = cfg.spawn_bearing[0] + (cfg.spawn_bearing[1] - cfg.spawn_bearing[0]) * u[1]
-        return torch.stack((r * torch.cos(b), r * torch.sin(b), wrap_angle(b)), -1).to(self.dtype)
+        return spawn(self.config, k, self.generator).to(self.dtype)
 
     def reset(self, ids: Tensor | None = None, initial: Tensor | None = None) -> Observation:
         """Start new episodes in `ids` (all when None; an index tensor or a boolean mask) from

@@ -55,8 +55,9 @@ def run_marl(tmp_path, n=32, steps=30):
     actor, cfg = small_actor(seed=3)
     path = tmp_path / "a.pt"
     save_actor(path, actor, cfg)
-    env = PursuitEvasionEnv(WorldConfig(num_envs=n, auto_reset=False, dtype="float64"),
-                            "marl", checkpoint=str(path))
+    env = PursuitEvasionEnv(
+        WorldConfig(num_envs=n, auto_reset=False, dtype="float64"), "marl", checkpoint=str(path)
+    )
     obs = env.reset()
     ev = env.evader
     wanted, executed, plans = [], [], []

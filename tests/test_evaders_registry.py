@@ -71,8 +71,9 @@ PLUGIN = textwrap.dedent(
 def test_plugin_evader_by_module_path_runs_end_to_end(tmp_path, monkeypatch):
     (tmp_path / "my_plugin_evaders.py").write_text(PLUGIN)
     monkeypatch.syspath_prepend(str(tmp_path))
-    env = PursuitEvasionEnv(WorldConfig(num_envs=32, dtype="float64"), "my_plugin_evaders:Circler",
-                            turn=1.0)
+    env = PursuitEvasionEnv(
+        WorldConfig(num_envs=32, dtype="float64"), "my_plugin_evaders:Circler", turn=1.0
+    )
     env.reset()
     th0 = env.evader_state[:, 2].clone()
     for _ in range(5):

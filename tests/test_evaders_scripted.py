@@ -12,8 +12,11 @@ from learning.env import PursuitEvasionEnv, WorldConfig
 
 def executed_commands(evader, n=400, steps=100, **params):
     """Run a world with a still pursuer and record the evader's executed [v, w] (N, steps, 2)."""
-    env = PursuitEvasionEnv(WorldConfig(num_envs=n, auto_reset=False, capture_radius=0.01,
-                                        spawn_radius=(2.0, 6.0)), evader, **params)
+    env = PursuitEvasionEnv(
+        WorldConfig(num_envs=n, auto_reset=False, capture_radius=0.01, spawn_radius=(2.0, 6.0)),
+        evader,
+        **params,
+    )
     env.reset()
     out = []
     with torch.inference_mode():
@@ -90,8 +93,9 @@ def test_straight_evader_flees_on_a_line():
 def test_fov_evader_leaves_the_cone_and_stays_out():
     fov = 1.54
     n = 64
-    env = PursuitEvasionEnv(WorldConfig(num_envs=n, auto_reset=False, dtype="float64"),
-                            "fov-evader", fov=fov)
+    env = PursuitEvasionEnv(
+        WorldConfig(num_envs=n, auto_reset=False, dtype="float64"), "fov-evader", fov=fov
+    )
     # all start straight ahead of the pursuer (inside the cone), facing away
     b = torch.linspace(-0.5, 0.5, n, dtype=torch.float64)
     r = torch.linspace(2.0, 6.0, n, dtype=torch.float64)
@@ -107,7 +111,7 @@ def test_fov_evader_leaves_the_cone_and_stays_out():
     assert out.any(1).all(), "every evader left the cone"
     assert first_out.max() <= 15  # within 3 s, even from 6 m dead ahead
     for i in range(n):
-        assert out[i, first_out[i]:].all(), "and stayed out"
+        assert out[i, first_out[i] :].all(), "and stayed out"
     # while fleeing: it ends farther away than it started
     assert (dist[:, -1] > r + 5).all()
 

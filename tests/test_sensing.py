@@ -53,8 +53,9 @@ def test_kalman_filter_matches_numpy_reference(p0):
     rng = np.random.default_rng(0)
     n, steps, dt = 40, 60, 0.2
     x0 = rng.normal(size=(n, 3))
-    u = np.stack((rng.uniform(0, 3, (steps, n)), np.zeros((steps, n)),
-                  rng.uniform(-2, 2, (steps, n))), -1)
+    u = np.stack(
+        (rng.uniform(0, 3, (steps, n)), np.zeros((steps, n)), rng.uniform(-2, 2, (steps, n))), -1
+    )
     y = rng.normal(size=(steps, n, 3)) * 2
     y[..., 2] = wrap(y[..., 2] * 2)
     seen = rng.random((steps, n)) < 0.4
@@ -66,8 +67,9 @@ def test_kalman_filter_matches_numpy_reference(p0):
         kf.step(torch.tensor(u[t]).T, torch.tensor(y[t]).T, torch.tensor(seen[t]))
         means.append(kf.mean.clone().numpy())
         covs.append(kf.cov.clone().numpy())
-    ref_m, ref_c = numpy_kf(x0, u, y, seen, dt, cfg.process_var, cfg.measurement_var, p0,
-                            cfg.control_gain)
+    ref_m, ref_c = numpy_kf(
+        x0, u, y, seen, dt, cfg.process_var, cfg.measurement_var, p0, cfg.control_gain
+    )
     np.testing.assert_allclose(np.array(means).transpose(1, 0, 2), ref_m, atol=1e-10)
     np.testing.assert_allclose(np.array(covs).transpose(1, 0, 2, 3), ref_c, atol=1e-12)
 
@@ -105,8 +107,11 @@ def test_detector_geometry_range_and_noise():
 
 
 def test_world_with_sensing_uses_applied_commands_and_detections():
-    env = PursuitEvasionEnv(WorldConfig(num_envs=3, auto_reset=False, dtype="float64"),
-                            "straight", sensing=SensingConfig())
+    env = PursuitEvasionEnv(
+        WorldConfig(num_envs=3, auto_reset=False, dtype="float64"),
+        "straight",
+        sensing=SensingConfig(),
+    )
     # ahead (seen), behind (never seen), to the side just outside the 88 deg cone
     init = torch.tensor([[4.0, 0.0, 0.0], [-4.0, 0.0, math.pi], [0.0, 4.0, math.pi / 2]])
     obs = env.reset(initial=init)
@@ -126,7 +131,10 @@ def test_world_with_sensing_uses_applied_commands_and_detections():
     [
         (lambda: DetectorConfig(fov=0.0), r"DetectorConfig.fov = 0 is outside the allowed range"),
         (lambda: DetectorConfig(fov=-1.0), r"fov = -1 is outside"),
-        (lambda: DetectorConfig(dropout=1.5), r"dropout = 1.5 is outside the allowed range \[0, 1\]"),
+        (
+            lambda: DetectorConfig(dropout=1.5),
+            r"dropout = 1.5 is outside the allowed range \[0, 1\]",
+        ),
         (lambda: DetectorConfig(noise_var=(0.2, -0.1, 0.1)), r"noise_var\[1\] = -0.1 is outside"),
         (lambda: DetectorConfig(max_range=0.0), r"max_range = 0 is outside"),
         (lambda: KalmanConfig(measurement_var=(0.2, 0.0, 0.1)), r"measurement_var\[1\] = 0"),

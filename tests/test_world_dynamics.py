@@ -48,14 +48,20 @@ def test_arc_step_matches_closed_form_and_fine_euler():
 
 
 def test_wrap_angle_range_and_identity():
-    a = torch.cat((torch.linspace(-50, 50, 100001, dtype=torch.float64),
-                   torch.tensor([math.pi, -math.pi, 3 * math.pi, 1e-30, -1e-30], dtype=torch.float64)))
+    a = torch.cat(
+        (
+            torch.linspace(-50, 50, 100001, dtype=torch.float64),
+            torch.tensor([math.pi, -math.pi, 3 * math.pi, 1e-30, -1e-30], dtype=torch.float64),
+        )
+    )
     for dt in (torch.float64, torch.float32):
         w = wrap_angle(a.to(dt))
         assert (w >= -math.pi).all() and (w < math.pi).all()
         np.testing.assert_allclose(torch.cos(w).double(), torch.cos(a), atol=1e-5)
         np.testing.assert_allclose(torch.sin(w).double(), torch.sin(a), atol=1e-5)
-    assert wrap_angle(torch.tensor([math.pi], dtype=torch.float64)).item() == pytest.approx(-math.pi)
+    assert wrap_angle(torch.tensor([math.pi], dtype=torch.float64)).item() == pytest.approx(
+        -math.pi
+    )
 
 
 def test_relative_state_convention_and_inverse():
@@ -125,7 +131,8 @@ def test_spawn_follows_spec():
     assert r.min() >= 2.0 and r.max() <= 6.0
     assert abs(r.mean().item() - 4.0) < 0.05  # U[2, 6]
     assert abs(bearing.mean().item()) < 0.05 and bearing.std().item() == pytest.approx(
-        math.pi / math.sqrt(3), rel=0.02)
+        math.pi / math.sqrt(3), rel=0.02
+    )
     # facing away: the evader's heading (pursuer at origin facing +x) equals its bearing
     np.testing.assert_allclose(torch.cos(obs.rel[:, 2] - bearing), 1.0, atol=1e-9)
     np.testing.assert_allclose(env.pursuer_state, 0.0)
@@ -152,7 +159,7 @@ def test_capture_reward_and_auto_reset():
 def test_truncation_at_episode_end():
     env = _env(8, episode_steps=5)
     env.reset()
-    for k in range(5):
+    for _k in range(5):
         _, _, done, info = env.step(torch.zeros(8, 2, dtype=torch.float64))
     assert info["truncated"].all() and done.all()
     assert (env.step_count == 0).all()
@@ -187,7 +194,7 @@ def test_legged_lag_is_first_order():
 @pytest.mark.parametrize("evader", ["random", "dubins", "straight", "fov-evader"])
 def test_privileged_future_is_the_realised_future_with_pursuer_still(evader):
     env = PursuitEvasionEnv(WorldConfig(num_envs=64, dtype="float64", auto_reset=False), evader)
-    obs = env.reset()
+    env.reset()
     turn = torch.tensor([[1.0, 1.5]], dtype=torch.float64).expand(64, 2)
     with torch.inference_mode():
         for _ in range(7):  # move and turn the pursuer first so its frame is not the world's
@@ -207,16 +214,18 @@ def test_privileged_future_is_the_realised_future_with_pursuer_still(evader):
 
 
 def test_future_stride_subsamples():
-    env = PursuitEvasionEnv(WorldConfig(num_envs=16, dtype="float64", future_steps=4,
-                                        future_stride=2), "dubins")
+    env = PursuitEvasionEnv(
+        WorldConfig(num_envs=16, dtype="float64", future_steps=4, future_stride=2), "dubins"
+    )
     env.reset()
     for _ in range(3):
         env.step(torch.tensor([[2.0, -1.0]], dtype=torch.float64).expand(16, 2))
     assert env.pursuer_state[:, 2].abs().min() > 0.5
     plan = env.evader.plan(env.evader_obs(), 8)
     states = rollout(env.evader_state, plan, 0.2)[:, 1::2]
-    np.testing.assert_allclose(env.future, relative_state(env.pursuer_state.unsqueeze(1), states),
-                               atol=1e-9)
+    np.testing.assert_allclose(
+        env.future, relative_state(env.pursuer_state.unsqueeze(1), states), atol=1e-9
+    )
 
 
 def test_same_seed_same_numbers_and_different_seed_differs():
@@ -226,8 +235,10 @@ def test_same_seed_same_numbers_and_different_seed_differs():
         total = torch.zeros(128)
         g = torch.Generator().manual_seed(0)
         for _ in range(150):
-            obs, r, _, _ = env.step(torch.rand(128, 2, generator=g) * torch.tensor([3.0, 4.0]) - 
-                                    torch.tensor([0.0, 2.0]))
+            obs, r, _, _ = env.step(
+                torch.rand(128, 2, generator=g) * torch.tensor([3.0, 4.0])
+                - torch.tensor([0.0, 2.0])
+            )
             total += r
         return total, obs.rel.clone(), env.future.clone()
 
