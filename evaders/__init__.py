@@ -11,6 +11,7 @@ from evaders.base import Evader, EvaderObs, PlannedEvader, ReactiveEvader, World
 from evaders.checks import ConfigError
 from evaders.dubins import DubinsEvader
 from evaders.fov import FovEvader
+from evaders.game import GameEvader
 from evaders.marl import MarlEvader
 from evaders.random import RandomEvader
 from evaders.registry import EVADERS, Registry, UnknownNameError, make, names, register
@@ -21,6 +22,7 @@ register("dubins", DubinsEvader)
 register("straight", StraightEvader)
 register("fov-evader", FovEvader)
 register("marl", MarlEvader)
+register("game", GameEvader)
 
 __all__ = [
     "EVADERS",
@@ -29,6 +31,7 @@ __all__ = [
     "Evader",
     "EvaderObs",
     "FovEvader",
+    "GameEvader",
     "MarlEvader",
     "PlannedEvader",
     "RandomEvader",

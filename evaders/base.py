@@ -45,6 +45,7 @@ class WorldSpec:
     device: torch.device | str = "cpu"
     dtype: torch.dtype = torch.float32
     seed: int = 0
+    capture_radius: float = 0.8
 
     @property
     def horizon_s(self) -> float:

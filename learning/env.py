@@ -169,6 +169,7 @@ class PursuitEvasionEnv:
                 device=self.device,
                 dtype=self.dtype,
                 seed=evader_seed,
+                capture_radius=cfg.capture_radius,
             )
         )
 

@@ -120,6 +120,7 @@ def evaluate(
     sensing: SensingConfig | None = DEFAULT_SENSING,
     trajectories: bool = False,
     clairvoyant: bool = False,
+    hji: bool = False,
     params: dict[str, dict] | None = None,
     progress: bool = False,
 ) -> xr.Dataset:
@@ -128,6 +129,8 @@ def evaluate(
     pursuers / evaders: registry names (or "module:Class"), or (label, zero-argument factory).
     params: keyword parameters per registry name, e.g. {"marl": {"checkpoint": "a.pt"}}.
     clairvoyant: add the minimum-time intercept bound for non-reactive evaders (CasADi).
+    hji: add the HJI game value's time-to-capture of each IC (optimal pursuer vs the worst
+    evader), from the value tube the "game" agents use (its solve parameters: params["game"]).
     """
     if n_ic < 1:
         raise ValueError(f"n_ic = {n_ic} must be >= 1")
@@ -208,6 +211,33 @@ def evaluate(
         ds = ds.assign_coords(state=["x", "y", "theta"], control=["v", "w"])
     if clairvoyant:
         ds = _add_clairvoyant(ds, runs, es, ics, world, sensing)
+    if hji:
+        ds = _add_hji(ds, ics, world, (params or {}).get("game", {}))
+    return ds
+
+
+def _add_hji(ds, ics, world, game_params):
+    from evaders.game import GameSolveConfig, game_policy, in_grid
+
+    solve = {k: v for k, v in game_params.items() if k in GameSolveConfig.__dataclass_fields__}
+    config = GameSolveConfig(**solve)
+    policy, key = game_policy(
+        world.pursuer, world.evader, world.capture_radius, world.horizon_s, config, progress=False
+    )
+    x = ics.to(torch.float32)
+    t = policy.time_to_capture(x).double().numpy()
+    ds["hji_time"] = (
+        "ic",
+        np.where(np.isfinite(t), t, np.nan),
+        {
+            "units": "s",
+            "long_name": "HJI value's time to capture: optimal pursuer "
+            "vs the worst evader (nan: not within the horizon)",
+            "value_key": key,
+        },
+    )
+    ds["hji_in_grid"] = ("ic", in_grid(x, config.extent).numpy())
+    ds["ratio_to_hji"] = ds.time_to_capture / ds.hji_time
     return ds
 
 
@@ -295,28 +325,35 @@ def write_netcdf(ds: xr.Dataset, path: str | os.PathLike) -> Path:
     return path
 
 
+def _mean(a) -> float:
+    a = np.asarray(a, float)
+    return float(np.nanmean(a)) if np.isfinite(a).any() else float("nan")
+
+
 def summary(ds: xr.Dataset) -> str:
-    """A Markdown table: capture rate and capture-time statistics per pair."""
-    lines = [
-        "| pursuer | evader | captured | mean t [s] | median t [s] |"
-        + (" clairvoyant [s] | ratio |" if "clairvoyant_time" in ds else ""),
-        "|---|---|---|---|---|" + ("---|---|" if "clairvoyant_time" in ds else ""),
-    ]
+    """A Markdown table: capture rate and capture-time statistics per pair, and the ratios to
+    the oracles when present (means over the ICs where both are finite)."""
+    hji, cv = "hji_time" in ds, "clairvoyant_time" in ds
+    head = "| pursuer | evader | captured | mean t [s] | median t [s] |"
+    rule = "|---|---|---|---|---|"
+    if hji:
+        head, rule = head + " HJI t [s] | t / HJI t |", rule + "---|---|"
+    if cv:
+        head, rule = head + " clairvoyant t [s] | t / clairvoyant t |", rule + "---|---|"
+    lines = [head, rule]
     for p in ds.pursuer.values:
         for e in ds.evader.values:
             sel = ds.sel(pursuer=p, evader=e)
             t = sel.time_to_capture.values
+            median = float(np.nanmedian(t)) if np.isfinite(t).any() else float("nan")
             row = (
-                f"| {p} | {e} | {sel.captured.values.mean():.3f} | "
-                f"{np.nanmean(t) if np.isfinite(t).any() else float('nan'):.2f} | "
-                f"{np.nanmedian(t) if np.isfinite(t).any() else float('nan'):.2f} |"
+                f"| {p} | {e} | {sel.captured.values.mean():.3f} | {_mean(t):.2f} | {median:.2f} |"
             )
-            if "clairvoyant_time" in ds:
-                c = sel.clairvoyant_time.values
-                ratio = sel.ratio_to_clairvoyant.values
+            if hji:
+                row += f" {_mean(sel.hji_time):.2f} | {_mean(sel.ratio_to_hji):.2f} |"
+            if cv:
                 row += (
-                    f" {np.nanmean(c) if np.isfinite(c).any() else float('nan'):.2f} | "
-                    f"{np.nanmean(ratio) if np.isfinite(ratio).any() else float('nan'):.2f} |"
+                    f" {_mean(sel.clairvoyant_time):.2f} | {_mean(sel.ratio_to_clairvoyant):.2f} |"
                 )
             lines.append(row)
     return "\n".join(lines)
@@ -355,6 +392,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, help="netCDF file to write")
     ap.add_argument("--trajectories", action="store_true")
     ap.add_argument("--clairvoyant", action="store_true", help="add the CasADi intercept bound")
+    ap.add_argument("--hji", action="store_true", help="add the HJI game's time to capture")
     ap.add_argument("--no-sensing", action="store_true", help="no camera or Kalman filter")
     ap.add_argument(
         "--param",
@@ -384,6 +422,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             sensing=None if args.no_sensing else SensingConfig(),
             trajectories=args.trajectories,
             clairvoyant=args.clairvoyant,
+            hji=args.hji,
             params=params,
             progress=True,
         )

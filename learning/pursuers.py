@@ -73,6 +73,42 @@ class PurePursuit(Pursuer):
         return torch.stack((torch.full_like(w, lim.v_max), w), -1)
 
 
+class GamePursuer(Pursuer):
+    """The HJI-optimal pursuer, argmin_up max_ue grad V . f, of the same cached value tube as
+    the game evader (evaders.game), with time-to-go T - t. Off the grid it falls back to pure
+    pursuit. On the estimate it plays the game as if the Kalman mean were the truth."""
+
+    def __init__(self, source: str = "truth", progress: bool = True, **solve_params):
+        from evaders.game import GameSolveConfig
+
+        self.source = check_choice("GamePursuer", "source", source, ("truth", "estimate"))
+        self.solve_config = GameSolveConfig(**solve_params)
+        self.progress = progress
+        self._fallback = PurePursuit(source)
+
+    def bind(self, config) -> None:
+        from evaders.game import game_policy
+
+        super().bind(config)
+        self._fallback.bind(config)
+        self.hj, self.key = game_policy(
+            config.pursuer,
+            config.evader,
+            config.capture_radius,
+            config.horizon_s,
+            self.solve_config,
+            self.progress,
+        )
+
+    def act(self, obs) -> Tensor:
+        from evaders.game import in_grid
+
+        rel = self.state(obs)
+        u = self.hj.pursuer(rel, obs.time_to_go.clamp(min=0.0)).to(rel.dtype)
+        inside = in_grid(rel, self.solve_config.extent).unsqueeze(-1)
+        return torch.where(inside, u, self._fallback.act(obs))
+
+
 def register(name: str, factory, *, overwrite: bool = False) -> None:
     PURSUERS.register(name, factory, overwrite=overwrite)
 
@@ -87,3 +123,5 @@ def names() -> list[str]:
 
 register("pure-pursuit", PurePursuit)
 register("pure-pursuit-kf", lambda **kw: PurePursuit(source="estimate", **kw))
+register("game", GamePursuer)
+register("game-kf", lambda **kw: GamePursuer(source="estimate", **kw))

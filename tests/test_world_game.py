@@ -1,0 +1,131 @@
+"""The HJI game agents wired to hjreach: frames and time-to-go, fallbacks, and the game's
+promises in the simulator.
+
+A 61 x 61 x 40 grid over [-9, 9]^2 with a 10 s horizon (50 steps) keeps the solve ~10 s; on it
+the game-vs-game capture times agree with the HJI time to within a few steps.
+"""
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+import evaders
+from evaders.base import EvaderObs
+from evaders.game import GameSolveConfig, game_policy
+from learning import pursuers
+from learning.env import PursuitEvasionEnv, WorldConfig
+from learning.evaluate import evaluate
+
+WORLD = WorldConfig(episode_steps=50)
+
+
+@pytest.fixture(scope="module")
+def solve(tmp_path_factory):
+    return dict(
+        shape=(61, 61, 40), extent=9.0, cache_dir=str(tmp_path_factory.mktemp("hj")), progress=False
+    )
+
+
+@pytest.fixture(scope="module")
+def policy(solve):
+    cfg = GameSolveConfig(**{k: v for k, v in solve.items() if k != "progress"})
+    return game_policy(
+        WORLD.pursuer, WORLD.evader, WORLD.capture_radius, WORLD.horizon_s, cfg, progress=False
+    )[0]
+
+
+@pytest.fixture(scope="module")
+def results(solve):
+    return evaluate(
+        ["game", "pure-pursuit"],
+        ["game", "random", "dubins", "straight"],
+        n_ic=100,
+        world=WORLD,
+        params={"game": solve},
+        sensing=None,
+        hji=True,
+    )
+
+
+def test_agents_query_the_tube_in_the_game_frame_with_time_to_go(solve, policy):
+    env = PursuitEvasionEnv(
+        WorldConfig(num_envs=64, episode_steps=50, auto_reset=False), "game", **solve
+    )
+    obs = env.reset()
+    p = pursuers.make("game", **solve)
+    p.bind(env.config)
+    for _ in range(7):  # move off the initial frame first
+        obs, *_ = env.step(p.act(obs))
+    tau = torch.full((64,), 10.0 - 7 * 0.2)
+    live = ~env.done
+    torch.testing.assert_close(p.act(obs)[live], policy.pursuer(env.rel, tau)[live])
+    ev = env.evader.act(env.evader_obs())
+    torch.testing.assert_close(ev[live], policy.evader(env.rel, tau)[live])
+
+
+def test_fallbacks_outside_the_grid(solve):
+    ev = evaders.make("game", **solve)
+    PursuitEvasionEnv(WorldConfig(num_envs=2, episode_steps=50), ev)  # binds it
+    pursuer = torch.zeros(2, 3)
+    far = torch.tensor([[20.0, 0.0, math.pi / 2], [0.0, -30.0, 0.0]])  # in the pursuer's frame
+    u = ev.act(EvaderObs(pursuer, far, torch.zeros(2, dtype=torch.long), 0.2, 10.0))
+    assert torch.all(u[:, 0] == 2.5)
+    assert u[0, 1] == -2.0 and u[1, 1] == -2.0  # both turn to head straight away
+    p = pursuers.make("game", **solve)
+    p.bind(WORLD)
+
+    class Obs:
+        rel = far
+        time_to_go = torch.full((2,), 5.0)
+        estimate = None
+
+    pp = pursuers.make("pure-pursuit")
+    pp.bind(WORLD)
+    torch.testing.assert_close(p.act(Obs), pp.act(Obs))
+
+
+def test_game_vs_game_captures_at_about_the_hji_time(results):
+    hji = results.hji_time.values
+    assert results.hji_in_grid.all()
+    resolved = np.isfinite(hji)
+    assert resolved.mean() > 0.5
+    t = results.time_to_capture.sel(pursuer="game", evader="game").values[resolved]
+    d = np.where(np.isnan(t), np.inf, t - hji[resolved])
+    assert abs(np.median(d)) <= 0.4  # two steps
+    assert (np.abs(d) <= 1.0).mean() >= 0.75  # five steps
+
+
+def test_game_pursuer_is_not_later_than_hji_against_the_random_evader(results):
+    hji = results.hji_time.values
+    ok = np.isfinite(hji)
+    t = results.time_to_capture.sel(pursuer="game", evader="random").values[ok]
+    assert np.isfinite(t).all()
+    assert (t <= hji[ok] + 1.0).mean() >= 0.95
+    assert (t <= hji[ok] + 2.0).all()
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="the bang-bang turn command held for dt = 0.2 s chatters "
+    "across the switching surface, so the game pursuer zig-zags behind an evader "
+    "fleeing straight or in long Dubins legs and loses its 0.5 m/s margin",
+)
+@pytest.mark.parametrize("evader", ["straight", "dubins"])
+def test_game_pursuer_is_never_much_later_than_hji_against_scripted_evaders(results, evader):
+    hji = results.hji_time.values
+    ok = np.isfinite(hji)
+    t = results.time_to_capture.sel(pursuer="game", evader=evader).values[ok]
+    t = np.where(np.isnan(t), np.inf, t)
+    assert (t <= hji[ok] + 1.0).mean() >= 0.95
+
+
+def test_the_game_needs_symmetric_turn_bounds_and_a_valid_grid():
+    with pytest.raises(ValueError, match=r"shape\[2\] = 2 is outside"):
+        evaders.make("game", shape=(51, 51, 2))
+    with pytest.raises(ValueError, match="accuracy = 'best' is not one of"):
+        evaders.make("game", accuracy="best")
+    env_cfg = WorldConfig(num_envs=2, evader=dict(v=(0.0, 2.5), w=(-1.0, 2.0)))
+    with pytest.raises(ValueError, match=r"symmetric turn-rate bounds; evader w = \(-1, 2\)"):
+        PursuitEvasionEnv(env_cfg, "game")
