@@ -66,7 +66,7 @@ def run_episodes(
     pursuer.reset(None)
     obs = env.reset(initial=ics)
     T, dt = world.episode_steps, world.dt
-    ttc = torch.full((n,), math.nan, dtype=torch.float64)
+    ttc = torch.full((n,), math.nan, dtype=torch.float64, device=env.device)
     min_d = env.rel[:, :2].norm(dim=1).double()
     rec: dict[str, list] = {}
 
@@ -95,18 +95,20 @@ def run_episodes(
             if bool(done.all()) and not record:
                 break
     out = {
-        "captured": (~ttc.isnan()).numpy(),
-        "time_to_capture": ttc.numpy(),
-        "min_distance": min_d.numpy(),
+        "captured": (~ttc.isnan()).cpu().numpy(),
+        "time_to_capture": ttc.cpu().numpy(),
+        "min_distance": min_d.cpu().numpy(),
     }
     if record:
-        nan = torch.full((n, 2), math.nan)
+        nan = torch.full((n, 2), math.nan, device=env.device)
         for key in ("pursuer_control", "evader_control"):
             rec[key].append(nan)
         for key, seq in rec.items():
-            out[key] = torch.stack(
-                [s.to(torch.float32) if s.is_floating_point() else s for s in seq], 1
-            ).numpy()
+            out[key] = (
+                torch.stack([s.to(torch.float32) if s.is_floating_point() else s for s in seq], 1)
+                .cpu()
+                .numpy()
+            )
     return out
 
 
@@ -291,7 +293,7 @@ class _Still:
         pass
 
     def act(self, obs):
-        return torch.zeros(obs.rel.shape[0], 2, dtype=obs.rel.dtype)
+        return torch.zeros_like(obs.rel[:, :2])
 
 
 class _NoBar:

@@ -266,3 +266,33 @@ def test_same_seed_same_numbers_and_different_seed_differs():
 def test_bad_world_config_is_rejected_with_a_clear_message(kw, match):
     with pytest.raises(ValueError, match=match):
         WorldConfig(**kw)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device on this machine")
+def test_cuda_runs_and_matches_cpu_for_deterministic_evaders():
+    from learning.evaluate import evaluate
+    from learning.sensing import SensingConfig
+
+    out = {}
+    for device in ("cpu", "cuda"):
+        env = PursuitEvasionEnv(
+            WorldConfig(num_envs=256, device=device, dtype="float64"), "fov-evader"
+        )
+        env.reset(initial=torch.tensor([[4.0, 1.0, 0.2]]).expand(256, 3))
+        for _ in range(30):
+            obs, *_ = env.step(torch.tensor([[3.0, 0.5]], device=device).expand(256, 2))
+        out[device] = (obs.rel.cpu(), obs.future.cpu())
+    torch.testing.assert_close(out["cuda"], out["cpu"], atol=1e-9, rtol=0)
+    # random streams differ between devices; the rest must simply run there
+    for evader in ("random", "dubins", "straight"):
+        env = PursuitEvasionEnv(
+            WorldConfig(num_envs=512, device="cuda", stagger_start=True),
+            evader,
+            sensing=SensingConfig(),
+        )
+        obs = env.reset()
+        for _ in range(120):
+            obs, reward, done, _ = env.step(torch.rand(512, 2, device="cuda"))
+        assert obs.estimate.device.type == "cuda" and torch.isfinite(reward).all()
+    ds = evaluate(["pure-pursuit-kf"], ["dubins"], n_ic=20, world=WorldConfig(device="cuda"))
+    assert ds.sizes["ic"] == 20
