@@ -182,6 +182,7 @@ class PlannedEvader(Evader):
         idx = self._ids(ids)
         if idx.numel():
             (plans,) = self._pool.draw(idx.numel())  # (L, 2, k) in episode order
+            plans = plans.contiguous()  # index_copy_ from a strided source is ~5x slower
             # ring[(tick + j) % L] = plans[j], written as two slices (roll() would copy first)
             cut = self.length - self.tick % self.length
             self.ring[-cut:].index_copy_(2, idx, plans[:cut])

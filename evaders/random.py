@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from evaders.base import PlannedEvader, WorldSpec
+from evaders.base import Evader, EvaderObs, SamplePool, WorldSpec
 from evaders.checks import ConfigError, check_choice, check_interval
 
 
@@ -40,7 +40,15 @@ def primitive_sets(kind: str, v: tuple[float, float], w: tuple[float, float]):
     return speeds, turns
 
 
-class RandomEvader(PlannedEvader):
+class RandomEvader(Evader):
+    """Stored compactly, because a training batch resets some environments every step.
+
+    Per environment: 1 / hold (in steps) and a (segment, env) table of the episode's primitives,
+    plus its own clock. The next `plan_steps` commands live in a small ring (the window) that
+    acting reads and refills one column per step, so the plan is one contiguous read and a
+    reset writes a few dozen numbers per environment instead of a whole episode of commands.
+    """
+
     reactive = False
 
     def __init__(self, **params):
@@ -57,20 +65,64 @@ class RandomEvader(PlannedEvader):
                 f"of dt = {spec.dt:g}"
             )
         speeds, turns = primitive_sets(self.config.primitives, spec.limits.v, spec.limits.w)
-        kw = dict(device=spec.device, dtype=spec.dtype)
+        n, kw = spec.num_envs, dict(device=spec.device, dtype=spec.dtype)
         self.speeds = torch.tensor(speeds, **kw)
         self.turns = torch.tensor(turns, **kw)
+        self.width = max(spec.plan_steps, 1)
+        self.n_segments = (spec.episode_steps + self.width + 1) // self.min_steps + 2
+        self.inv_hold = torch.ones(n, **kw)
+        self.v_table = torch.zeros(self.n_segments, n, **kw)
+        self.w_table = torch.zeros(self.n_segments, n, **kw)
+        self.age = torch.zeros(n, dtype=torch.long, device=spec.device)  # steps since reset
+        self.window = torch.zeros(self.width, 2, n, **kw)  # ([t, t + width), [v, w], env)
+        self.tick = 0  # window column of the current step is tick % width
+        self._pool = SamplePool(self._sample, max(64, n // 8))
+        self._steps = torch.arange(self.width, device=spec.device, dtype=spec.dtype)
 
-    def sample_plan(self, k: int, length: int) -> Tensor:
-        dev, g, dtype = self.spec.device, self.generator, self.spec.dtype
-        hold = torch.randint(self.min_steps, self.max_steps + 1, (k, 1), device=dev, generator=g)
-        # float floor-division: integer division is several times slower on a CPU; the 0.5
-        # keeps j / hold clear of rounding at exact multiples
-        step = torch.arange(length, device=dev, dtype=dtype).add_(0.5).unsqueeze(0)
-        segment = (step / hold.to(dtype)).floor_().long()  # (k, length)
-        n_seg = -(-length // self.min_steps)
-        iv = torch.randint(0, self.speeds.numel(), (k, n_seg), device=dev, generator=g)
-        iw = torch.randint(0, self.turns.numel(), (k, n_seg), device=dev, generator=g)
-        v = self.speeds[iv].gather(1, segment)
-        w = self.turns[iw].gather(1, segment)
-        return torch.stack((v, w), -1)
+    def _sample(self, k: int):
+        dev, g, s = self.spec.device, self.generator, self.n_segments
+        hold = torch.randint(self.min_steps, self.max_steps + 1, (k,), device=dev, generator=g)
+        iv = torch.randint(0, self.speeds.numel(), (s, k), device=dev, generator=g)
+        iw = torch.randint(0, self.turns.numel(), (s, k), device=dev, generator=g)
+        return 1.0 / hold.to(self.spec.dtype), self.speeds[iv], self.turns[iw]
+
+    def _segment(self, step: Tensor, inv_hold: Tensor) -> Tensor:
+        # (step + 0.5) / hold never lands on an integer, so floor() is safe from rounding
+        seg = (step + 0.5).mul_(inv_hold).floor_().long()
+        return seg.clamp_(max=self.n_segments - 1)
+
+    def reset(self, ids: Tensor | None = None) -> None:
+        idx = self._ids(ids)
+        k = idx.numel()
+        if not k:
+            return
+        inv_hold, v, w = (t.contiguous() for t in self._pool.draw(k))
+        self.inv_hold.index_copy_(0, idx, inv_hold)
+        self.v_table.index_copy_(1, idx, v)
+        self.w_table.index_copy_(1, idx, w)
+        self.age.index_fill_(0, idx, 0)
+        seg = self._segment(self._steps.unsqueeze(1).expand(-1, k), inv_hold)  # (width, k)
+        first = torch.stack((v.gather(0, seg), w.gather(0, seg)), 1)  # (width, 2, k)
+        cut = self.width - self.tick % self.width  # window[(tick + j) % width] = first[j]
+        self.window[-cut:].index_copy_(2, idx, first[:cut].contiguous())
+        if cut < self.width:
+            self.window[:-cut].index_copy_(2, idx, first[cut:].contiguous())
+
+    def act(self, obs: EvaderObs) -> Tensor:
+        col = self.window[self.tick % self.width]
+        now = col.clone()
+        seg = self._segment((self.age + self.width).to(self.inv_hold.dtype), self.inv_hold)
+        seg = seg.unsqueeze(0)
+        torch.gather(self.v_table, 0, seg, out=col[0:1])  # the command due width steps ahead
+        torch.gather(self.w_table, 0, seg, out=col[1:2])
+        self.age.add_(1)
+        self.tick += 1
+        return now.T
+
+    def plan(self, obs: EvaderObs, n: int) -> Tensor:
+        if n > self.width:
+            raise ValueError(
+                f"plan of {n} steps asked, but bound for plan_steps = {self.spec.plan_steps}"
+            )
+        cols = torch.arange(self.tick, self.tick + n, device=self.window.device) % self.width
+        return self.window.index_select(0, cols).permute(2, 0, 1)

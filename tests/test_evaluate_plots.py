@@ -21,14 +21,18 @@ def test_heatmap_panels(tmp_path):
 
 def test_replay_png_and_gif(tmp_path, capsys):
     png, gif = tmp_path / "e.png", tmp_path / "e.gif"
-    # a short episode (captured at 2.2 s) keeps the GIF quick to render
-    argv = ["--pursuer", "pure-pursuit-kf", "--evader", "random", "--ic", "2", "--ics", "20"]
+    # a short episode keeps the GIF quick to render
+    ds = evaluate(["pure-pursuit-kf"], ["random"], n_ic=20)
+    t = ds.time_to_capture.values[0, 0]
+    ic = int(np.nanargmin(np.where(t > 1.0, t, np.nan)))
+    argv = ["--pursuer", "pure-pursuit-kf", "--evader", "random", "--ic", str(ic), "--ics", "20"]
     assert replay.main([*argv, "--out", str(png)]) == 0
     assert replay.main([*argv, "--out", str(gif)]) == 0
     assert Image.open(png).size[0] > 500
-    frames = Image.open(gif).n_frames
-    assert frames > 1
-    assert "IC 2: pure-pursuit-kf vs random, captured at 2.2 s" in capsys.readouterr().out
+    assert Image.open(gif).n_frames == round(t[ic] / 0.2) + 1  # one frame per step
+    assert (
+        f"IC {ic}: pure-pursuit-kf vs random, captured at {t[ic]:.1f} s" in capsys.readouterr().out
+    )
 
 
 @pytest.mark.parametrize(

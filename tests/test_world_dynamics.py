@@ -94,9 +94,13 @@ def test_rollout_equals_repeated_arc_steps():
         np.testing.assert_allclose(torch.cos(states[:, k, 2]), torch.cos(s[:, 2]), atol=1e-12)
 
 
-def _env(n=256, **kw):
+def _env(n=256, evader="random", evader_params=None, **kw):
     kw.setdefault("dtype", "float64")
-    return PursuitEvasionEnv(WorldConfig(num_envs=n, **kw), "random")
+    return PursuitEvasionEnv(WorldConfig(num_envs=n, **kw), evader, **(evader_params or {}))
+
+
+def _still_evader_env(n, **kw):
+    return _env(n, "straight", {"speed": 0.0}, **kw)
 
 
 def test_env_step_integrates_both_agents_exactly():
@@ -139,11 +143,10 @@ def test_spawn_follows_spec():
 
 
 def test_capture_reward_and_auto_reset():
-    env = _env(4, seed=5)
-    # evader 1 m ahead, standing still in heading terms irrelevant; pursuer drives at it
+    env = _still_evader_env(4, seed=5)
+    # evader 1 m ahead and standing still; pursuer 0 drives at it
     init = torch.tensor([[1.0, 0, 0], [5.0, 0, 0], [0, 3.0, 0], [-4.0, 0, math.pi]])
     env.reset(initial=init)
-    env.evader.ring.zero_()  # the random evader stands still for this test
     obs, reward, done, info = env.step(torch.tensor([[3.0, 0], [0, 0], [0, 0], [0, 0]]))
     # env 0: pursuer moved 0.6 m, distance 0.4 < 0.8: captured
     assert info["captured"].tolist() == [True, False, False, False]
@@ -166,9 +169,8 @@ def test_truncation_at_episode_end():
 
 
 def test_eval_mode_freezes_finished_envs():
-    env = _env(2, auto_reset=False)
+    env = _still_evader_env(2, auto_reset=False)
     env.reset(initial=torch.tensor([[1.0, 0, 0], [5.0, 0, 0]]))
-    env.evader.ring.zero_()
     env.step(torch.tensor([[3.0, 0.0], [0.0, 0.0]]))
     assert env.done.tolist() == [True, False]
     frozen = env.pose[:, :, 0].clone()
