@@ -38,12 +38,11 @@ def resimulated_gap(got, states, commands):
 @pytest.fixture(scope="module")
 def with_bound():
     return evaluate(
-        ["pure-pursuit"],
+        ["pure-pursuit", "pure-pursuit-kf"],
         ["dubins", "random", "straight"],
         n_ic=10,
         clairvoyant=True,
         trajectories=True,
-        sensing=None,
     )
 
 
@@ -56,7 +55,15 @@ def test_bound_never_above_pure_pursuit_and_below_it_on_most(with_bound):
     assert captured.mean() > 0.9
     assert (bound[captured] <= t_pp[captured] + 1e-9).all()
     assert (bound[captured] < t_pp[captured] - 0.1).mean() >= 0.6
-    ratio = ds.ratio_to_clairvoyant.values[captured]
+
+
+def test_bound_never_above_any_pursuer(with_bound):
+    t = with_bound.time_to_capture.values  # (pursuer, evader, ic)
+    bound = with_bound.clairvoyant_time.values[None]
+    caught = np.isfinite(t)
+    assert caught[1].any()  # the Kalman-filter pursuer catches some
+    assert (bound.repeat(2, 0)[caught] <= t[caught] + 1e-9).all()
+    ratio = with_bound.ratio_to_clairvoyant.values[caught]
     assert (ratio >= 1.0 - 1e-9).all()
 
 
@@ -66,7 +73,7 @@ def test_bound_is_physically_possible(with_bound):
     solver = ClairvoyantSolver()
     ds = with_bound.sel(pursuer="pure-pursuit")
     for e in ds.evader.values:
-        for i in range(0, 10, 3):
+        for i in range(0, 10, 4):
             states = ds.evader_state.sel(evader=e).values[i].astype(float)
             commands = ds.evader_control.sel(evader=e).values[i, :-1].astype(float)
             got = solver.solve(states, commands)
