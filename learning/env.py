@@ -92,6 +92,12 @@ class WorldConfig:
         check_number(c, "lag_tau", self.lag_tau, 0.0, math.inf)
         check_choice(c, "dtype", self.dtype, tuple(DTYPES))
         check_int(c, "seed", self.seed, 0)
+        try:
+            device = torch.device(self.device)
+        except (RuntimeError, TypeError):
+            raise ConfigError(f"{c}.device = {self.device!r} is not a torch device") from None
+        if device.type == "cuda" and not torch.cuda.is_available():
+            raise ConfigError(f"{c}.device = {self.device!r} but no CUDA device is available")
 
     @property
     def horizon_s(self) -> float:

@@ -122,7 +122,9 @@ def test_env_step_integrates_both_agents_exactly():
                 xa, ya, tha = analytic_arc(st[:, 0], st[:, 1], st[:, 2], u[:, 0], u[:, 1], 0.2)
                 np.testing.assert_allclose(now[live, 0], xa[live], atol=1e-10)
                 np.testing.assert_allclose(now[live, 1], ya[live], atol=1e-10)
-                np.testing.assert_allclose(np.cos(now[live, 2]), np.cos(tha[live]), atol=1e-10)
+                np.testing.assert_allclose(
+                    np.cos(now[live, 2].numpy()), np.cos(tha[live]), atol=1e-10
+                )
             rel = relative_state(env.pursuer_state, env.evader_state)
             np.testing.assert_allclose(env.rel[live], rel[live], atol=1e-10)
 
@@ -263,6 +265,7 @@ def test_same_seed_same_numbers_and_different_seed_differs():
         (dict(lag_tau=-0.1), r"lag_tau = -0.1 is outside"),
         (dict(future_steps=-1), r"future_steps = -1"),
         (dict(dtype="float16"), r"dtype = 'float16' is not one of"),
+        (dict(device="gpu0"), r"device = 'gpu0' is not a torch device"),
     ],
 )
 def test_bad_world_config_is_rejected_with_a_clear_message(kw, match):
