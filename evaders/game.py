@@ -146,14 +146,26 @@ def game_solution(pursuer, evader, capture_radius, horizon_s, config=None):
 
 
 class TubeLookup:
-    """Game-optimal controls of the relative-unicycle game from a GamePolicy's gradient table."""
+    """Game-optimal controls of the relative-unicycle game from a GamePolicy's gradient table.
 
-    def __init__(self, policy, device="cpu"):
+    Mirrors GamePolicy exactly, including its time-optimal costate: inside the tube the
+    gradient is read at the state's own time-to-capture T(x) <= tau (hjreach.policy).
+    """
+
+    def __init__(self, policy, solution, device="cpu"):
+        from hjreach import time_to_reach
+
         grads = torch.from_dlpack(policy.gradients)  # (T, nx, ny, ntheta, 3), shared memory
         self.shape = tuple(grads.shape[1:4])
         self.n_times = grads.shape[0]
         self.table = grads.reshape(-1, 3).to(device)
         self.times = torch.from_dlpack(policy.times).to(device)
+        self.time_optimal = bool(getattr(policy, "time_optimal", False))
+        ttr = time_to_reach(solution).values
+        horizon = float(self.times[-1])
+        # as GamePolicy: +inf would poison the interpolation; a stand-in past the horizon
+        ttr = np.where(np.isfinite(ttr), ttr, 2 * horizon).astype(np.float32)
+        self.ttr = torch.from_numpy(ttr.reshape(-1)).to(device)
         grid = policy.grid
         self.lo = [float(v) for v in grid.lo]
         self.spacing = [float(v) for v in grid.spacings]
@@ -167,16 +179,11 @@ class TubeLookup:
         self.evader_v = (g.evader_v_min, g.evader_v_max)
         self.evader_w = g.evader_w_max
 
-    def costate(self, x: Tensor, tau: Tensor) -> Tensor:
-        """grad V at states x (N, 3) and times-to-go tau (N,), as GamePolicy interpolates it."""
-        n, dtype = x.shape[0], self.table.dtype
-        x, tau = x.to(dtype), tau.to(dtype).clamp(0.0, float(self.times[-1]))
-        i1 = torch.searchsorted(self.times, tau, side="left").clamp_(1, self.n_times - 1)
-        i0 = i1 - 1
-        t0, t1 = self.times[i0], self.times[i1]
-        w = (tau - t0) / (t1 - t0)
-        index = torch.stack((i0, i1), -1) * self.strides[0]  # (n, 2), then grows per dim
-        weight = torch.stack((1.0 - w, w), -1)
+    def _space(self, x: Tensor) -> tuple[Tensor, Tensor]:
+        """Flat indices into the (nx, ny, ntheta) grid and weights of the 8 cell corners."""
+        n = x.shape[0]
+        index = torch.zeros(n, 1, dtype=torch.long, device=x.device)
+        weight = torch.ones(n, 1, dtype=x.dtype, device=x.device)
         for d in range(3):
             size = self.shape[d]
             pos = (x[:, d] - self.lo[d]) / self.spacing[d]
@@ -189,8 +196,24 @@ class TubeLookup:
             index = (index.unsqueeze(-1) + corner.unsqueeze(1)).reshape(n, -1)
             weight = weight.unsqueeze(-1) * torch.stack((1.0 - wd, wd), -1).unsqueeze(1)
             weight = weight.reshape(n, -1)
+        return index, weight
+
+    def costate(self, x: Tensor, tau: Tensor) -> Tensor:
+        """grad V at states x (N, 3) and times-to-go tau (N,), as GamePolicy reads it."""
+        x, tau = x.to(self.table.dtype), tau.to(self.table.dtype)
+        index, weight = self._space(x)
+        if self.time_optimal:
+            tau = torch.minimum(tau, (self.ttr[index] * weight).sum(1))
+        tau = tau.clamp(0.0, float(self.times[-1]))
+        i1 = torch.searchsorted(self.times, tau, side="left").clamp_(1, self.n_times - 1)
+        i0 = i1 - 1
+        t0, t1 = self.times[i0], self.times[i1]
+        w = (tau - t0) / (t1 - t0)
+        n = x.shape[0]
+        index = (torch.stack((i0, i1), -1) * self.strides[0]).unsqueeze(-1) + index.unsqueeze(1)
+        weight = torch.stack((1.0 - w, w), -1).unsqueeze(-1) * weight.unsqueeze(1)
         rows = self.table.index_select(0, index.reshape(-1)).reshape(n, -1, 3)
-        return (rows * weight.unsqueeze(-1)).sum(1)
+        return (rows * weight.reshape(n, -1, 1)).sum(1)
 
     @staticmethod
     def _bang(q, tol, low, high, maximise):
@@ -229,7 +252,8 @@ def game_lookup(
     policy, key = game_policy(pursuer, evader, capture_radius, horizon_s, config, progress)
     memo = (key, str(device))
     if memo not in _LOOKUPS:
-        _LOOKUPS[memo] = TubeLookup(policy, device)
+        solution = game_solution(pursuer, evader, capture_radius, horizon_s, config)
+        _LOOKUPS[memo] = TubeLookup(policy, solution, device)
     return _LOOKUPS[memo], key
 
 
