@@ -16,6 +16,7 @@ evader with sensing.
 from __future__ import annotations
 
 import argparse
+import os
 import statistics
 import time
 
@@ -59,6 +60,7 @@ def measure(
         "steps_per_s_median": round(statistics.median(rates)),
         "us_per_batched_step": round(envs / best * 1e6, 1),
         "torch_threads": torch.get_num_threads(),
+        "load_average": round(os.getloadavg()[0], 2),
     }
 
 
@@ -66,7 +68,8 @@ def markdown(rows: list[dict], args) -> str:
     lines = [
         "# World speed (`python -m benchmarks.world`)",
         "",
-        f"Machine: {machine()}; torch {torch.__version__}. {args.envs} environments; each row "
+        f"Machine: {machine()}; torch {torch.__version__}; load average at the start "
+        f"{args.load[0]:.2f} (other jobs share the cores). {args.envs} environments; each row "
         f"is the best of {args.repeats} bursts of about {args.seconds:g} s (median beside it); "
         "pursuer commands from a fixed pool of random actions; staggered episode starts, so "
         "environments reset every step.",
@@ -84,8 +87,9 @@ def markdown(rows: list[dict], args) -> str:
     lines += [
         "",
         "Targets (issue 3): >= 1e7 steps/s for the random evader without sensing; >= 2e6 for the "
-        "game evader with sensing. The game evader queries hjreach's GamePolicy (JAX) once per "
-        "step; with a privileged future it also rolls its policy out 8 steps (8 more queries).",
+        "game evader with sensing. The game evader queries the value tube once per "
+        "step (hjreach's GamePolicy, JAX); with a privileged future it "
+        "also rolls its policy out 8 steps with the pursuer held still (8 more queries).",
         "",
     ]
     return "\n".join(lines)
@@ -106,6 +110,7 @@ def main(argv=None) -> int:
     )
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
+    args.load = os.getloadavg()
     plan = [
         ("random", False, 0),
         ("random", True, 0),

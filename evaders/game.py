@@ -6,11 +6,9 @@ minute for the default 101 x 101 x 64 grid on 2 cores), and kept in memory per p
 t the evader plays argmax_ue min_up grad V . f at its relative state (the pursuer's frame, the
 game's state) with time-to-go T - t.
 
-Lookups run in torch (TubeLookup): the same multilinear-in-space, linear-in-time interpolation
-of the tube's gradient that hjreach.policy.GamePolicy does, on the gradient table GamePolicy
-holds (shared through DLPack, no copy), then the game's closed-form bang-bang optimum with the
-same tie rule. It keeps the world single-threaded and on its own device; a test checks it
-against GamePolicy. GamePolicy stays the reference and answers time-to-capture queries.
+Controls come from hjreach.policy.GamePolicy (JAX, DLPack in and out). A torch port of its
+lookup was tried and was 2-4x slower on this CPU: XLA fuses the 16-corner gather with its
+weights, torch materialises (N, 16, 3) temporaries.
 
 Fallback off the grid: where |px| or |py| exceeds the grid's extent the tube says nothing
 useful (hjreach projects onto the box), so the evader flees radially at full speed, which is
@@ -145,118 +143,6 @@ def game_solution(pursuer, evader, capture_radius, horizon_s, config=None):
     return _POLICIES[memo][2]
 
 
-class TubeLookup:
-    """Game-optimal controls of the relative-unicycle game from a GamePolicy's gradient table.
-
-    Mirrors GamePolicy exactly, including its time-optimal costate: inside the tube the
-    gradient is read at the state's own time-to-capture T(x) <= tau (hjreach.policy).
-    """
-
-    def __init__(self, policy, solution, device="cpu"):
-        from hjreach import time_to_reach
-
-        grads = torch.from_dlpack(policy.gradients)  # (T, nx, ny, ntheta, 3), shared memory
-        self.shape = tuple(grads.shape[1:4])
-        self.n_times = grads.shape[0]
-        self.table = grads.reshape(-1, 3).to(device)
-        self.times = torch.from_dlpack(policy.times).to(device)
-        self.time_optimal = bool(getattr(policy, "time_optimal", False))
-        ttr = time_to_reach(solution).values
-        horizon = float(self.times[-1])
-        # as GamePolicy: +inf would poison the interpolation; a stand-in past the horizon
-        ttr = np.where(np.isfinite(ttr), ttr, 2 * horizon).astype(np.float32)
-        self.ttr = torch.from_numpy(ttr.reshape(-1)).to(device)
-        grid = policy.grid
-        self.lo = [float(v) for v in grid.lo]
-        self.spacing = [float(v) for v in grid.spacings]
-        self.periodic = [bool(p) for p in grid.periodic]
-        nx, ny, nt = self.shape
-        self.strides = (nx * ny * nt, ny * nt, nt, 1)
-        self.tie_tol = float(policy.tie_tol)
-        g = policy.game
-        self.pursuer_v = (g.pursuer_v_min, g.pursuer_v_max)
-        self.pursuer_w = g.pursuer_w_max
-        self.evader_v = (g.evader_v_min, g.evader_v_max)
-        self.evader_w = g.evader_w_max
-
-    def _space(self, x: Tensor) -> tuple[Tensor, Tensor]:
-        """Flat indices into the (nx, ny, ntheta) grid and weights of the 8 cell corners."""
-        n = x.shape[0]
-        index = torch.zeros(n, 1, dtype=torch.long, device=x.device)
-        weight = torch.ones(n, 1, dtype=x.dtype, device=x.device)
-        for d in range(3):
-            size = self.shape[d]
-            pos = (x[:, d] - self.lo[d]) / self.spacing[d]
-            pos = torch.remainder(pos, size) if self.periodic[d] else pos.clamp(0.0, size - 1.0)
-            a = pos.floor().clamp_(0, size - 1)
-            wd = pos - a
-            a = a.long()
-            b = torch.remainder(a + 1, size) if self.periodic[d] else (a + 1).clamp_(max=size - 1)
-            corner = torch.stack((a, b), -1) * self.strides[d + 1]
-            index = (index.unsqueeze(-1) + corner.unsqueeze(1)).reshape(n, -1)
-            weight = weight.unsqueeze(-1) * torch.stack((1.0 - wd, wd), -1).unsqueeze(1)
-            weight = weight.reshape(n, -1)
-        return index, weight
-
-    def costate(self, x: Tensor, tau: Tensor) -> Tensor:
-        """grad V at states x (N, 3) and times-to-go tau (N,), as GamePolicy reads it."""
-        x, tau = x.to(self.table.dtype), tau.to(self.table.dtype)
-        index, weight = self._space(x)
-        if self.time_optimal:
-            tau = torch.minimum(tau, (self.ttr[index] * weight).sum(1))
-        tau = tau.clamp(0.0, float(self.times[-1]))
-        i1 = torch.searchsorted(self.times, tau, side="left").clamp_(1, self.n_times - 1)
-        i0 = i1 - 1
-        t0, t1 = self.times[i0], self.times[i1]
-        w = (tau - t0) / (t1 - t0)
-        n = x.shape[0]
-        index = (torch.stack((i0, i1), -1) * self.strides[0]).unsqueeze(-1) + index.unsqueeze(1)
-        weight = torch.stack((1.0 - w, w), -1).unsqueeze(-1) * weight.unsqueeze(1)
-        rows = self.table.index_select(0, index.reshape(-1)).reshape(n, -1, 3)
-        return (rows * weight.reshape(n, -1, 1)).sum(1)
-
-    @staticmethod
-    def _bang(q, tol, low, high, maximise):
-        rest = min(max(0.0, low), high)  # the tie rule: the value nearest zero
-        up, down = (high, low) if maximise else (low, high)
-        return torch.where(q > tol, up, torch.where(q < -tol, down, rest))
-
-    def evader(self, x: Tensor, tau: Tensor) -> Tensor:
-        """argmax_ue min_up grad V . f: (N, 2) [v, w]."""
-        p = self.costate(x, tau)
-        tol = self.tie_tol * p.norm(dim=1)
-        th = x[:, 2].to(p.dtype)
-        q_v = p[:, 0] * torch.cos(th) + p[:, 1] * torch.sin(th)
-        v = self._bang(q_v, tol, *self.evader_v, True)
-        w = self._bang(p[:, 2], tol, -self.evader_w, self.evader_w, True)
-        return torch.stack((v, w), -1).to(x.dtype)
-
-    def pursuer(self, x: Tensor, tau: Tensor) -> Tensor:
-        """argmin_up max_ue grad V . f: (N, 2) [v, w]."""
-        p = self.costate(x, tau)
-        tol = self.tie_tol * p.norm(dim=1)
-        px, py = x[:, 0].to(p.dtype), x[:, 1].to(p.dtype)
-        v = self._bang(-p[:, 0], tol, *self.pursuer_v, False)
-        q_w = p[:, 0] * py - p[:, 1] * px - p[:, 2]
-        w = self._bang(q_w, tol, -self.pursuer_w, self.pursuer_w, False)
-        return torch.stack((v, w), -1).to(x.dtype)
-
-
-_LOOKUPS: dict[tuple, TubeLookup] = {}
-
-
-def game_lookup(
-    pursuer, evader, capture_radius, horizon_s, config=None, progress=True, device="cpu"
-) -> tuple[TubeLookup, str]:
-    """(TubeLookup on `device`, cache key) for this game; solved and cached as game_policy."""
-    policy, key = game_policy(pursuer, evader, capture_radius, horizon_s, config, progress)
-    memo = (key, str(device))
-    if memo not in _LOOKUPS:
-        solution = game_solution(pursuer, evader, capture_radius, horizon_s, config)
-        _LOOKUPS[memo] = TubeLookup(policy, solution, device)
-    return _LOOKUPS[memo], key
-
-
 def in_grid(rel: Tensor, extent: float) -> Tensor:
     return (rel[:, 0].abs() <= extent) & (rel[:, 1].abs() <= extent)
 
@@ -275,18 +161,17 @@ class GameEvader(ReactiveEvader):
 
     def bind(self, spec: WorldSpec) -> None:
         super().bind(spec)
-        self.hj, self.key = game_lookup(
+        self.hj, self.key = game_policy(
             spec.pursuer_limits,
             spec.limits,
             spec.capture_radius,
             spec.horizon_s,
             self.solve_config,
             self.progress,
-            spec.device,
         )
 
     def policy_fn(self, rel: Tensor, time_to_go: Tensor, dt: float) -> Tensor:
-        u = self.hj.evader(rel, time_to_go)
+        u = self.hj.evader(rel, time_to_go.clamp(min=0.0)).to(rel.dtype)
         inside = in_grid(rel, self.solve_config.extent).unsqueeze(-1)
         return torch.where(inside, u, flee_radially(rel, self.spec.limits, dt))
 

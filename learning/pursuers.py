@@ -87,25 +87,24 @@ class GamePursuer(Pursuer):
         self._fallback = PurePursuit(source)
 
     def bind(self, config) -> None:
-        from evaders.game import game_lookup
+        from evaders.game import game_policy
 
         super().bind(config)
         self._fallback.bind(config)
-        self.hj, self.key = game_lookup(
+        self.hj, self.key = game_policy(
             config.pursuer,
             config.evader,
             config.capture_radius,
             config.horizon_s,
             self.solve_config,
             self.progress,
-            config.device,
         )
 
     def act(self, obs) -> Tensor:
         from evaders.game import in_grid
 
         rel = self.state(obs)
-        u = self.hj.pursuer(rel, obs.time_to_go)
+        u = self.hj.pursuer(rel, obs.time_to_go.clamp(min=0.0)).to(rel.dtype)
         inside = in_grid(rel, self.solve_config.extent).unsqueeze(-1)
         return torch.where(inside, u, self._fallback.act(obs))
 

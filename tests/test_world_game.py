@@ -130,29 +130,3 @@ def test_the_game_needs_symmetric_turn_bounds_and_a_valid_grid():
     env_cfg = WorldConfig(num_envs=2, evader=dict(v=(0.0, 2.5), w=(-1.0, 2.0)))
     with pytest.raises(ValueError, match=r"symmetric turn-rate bounds; evader w = \(-1, 2\)"):
         PursuitEvasionEnv(env_cfg, "game")
-
-
-def test_torch_lookup_reproduces_hjreach_game_policy(solve, policy):
-    from evaders.game import game_lookup
-
-    cfg = GameSolveConfig(**{k: v for k, v in solve.items() if k != "progress"})
-    lookup, _ = game_lookup(
-        WORLD.pursuer, WORLD.evader, WORLD.capture_radius, WORLD.horizon_s, cfg, progress=False
-    )
-    g = torch.Generator().manual_seed(0)
-    n = 20000
-    x = torch.rand(n, 3, generator=g) * torch.tensor([18.0, 18.0, 2 * math.pi])
-    x -= torch.tensor([9.0, 9.0, math.pi])
-    tau = torch.rand(n, generator=g) * 12.0 - 1.0  # also below 0 and past the horizon
-    for who in ("pursuer", "evader"):
-        mine = getattr(lookup, who)(x, tau)
-        theirs = getattr(policy, who)(x, tau.clamp(0.0, 10.0))
-        agree = (mine == theirs).all(1).float().mean().item()
-        assert agree > 0.999, (who, agree)
-    # the time-to-capture table it reads the time-optimal costate at is GamePolicy's
-    index, weight = lookup._space(x)
-    mine = (lookup.ttr[index] * weight).sum(1)
-    theirs = policy.time_to_capture(x)
-    finite = torch.isfinite(theirs)
-    assert finite.float().mean() > 0.2
-    torch.testing.assert_close(mine[finite], theirs[finite], atol=1e-4, rtol=1e-5)
