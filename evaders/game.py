@@ -1,8 +1,8 @@
 """The zero-sum game evader (SPEC "game"): the HJI-optimal evader of hjreach's value tube.
 
 The relative-unicycle game is built from the world's bounds and capture radius, solved over the
-world's horizon T and cached on disk by hjreach (content-hashed; solved on first use, about a
-minute for the default 101 x 101 x 64 grid on 2 cores), and kept in memory per process. At time
+world's horizon T and cached on disk by hjreach (content-hashed; solved on first use, one to two
+minutes for the default 101 x 101 x 64 grid on 2 cores), and kept in memory per process. At time
 t the evader plays argmax_ue min_up grad V . f at its relative state (the pursuer's frame, the
 game's state) with time-to-go T - t.
 
@@ -82,19 +82,10 @@ def make_game(pursuer: UnicycleLimits, evader: UnicycleLimits, capture_radius: f
     )
 
 
-_POLICIES: dict[tuple, object] = {}
+_SOLVED: dict[tuple, tuple] = {}  # in-process memo: (GamePolicy, cache key, solution)
 
 
-def game_policy(
-    pursuer: UnicycleLimits,
-    evader: UnicycleLimits,
-    capture_radius: float,
-    horizon_s: float,
-    config: GameSolveConfig | None = None,
-    progress: bool = True,
-):
-    """(GamePolicy, cache key) for this game: from memory, else the disk cache, else solved."""
-    config = config or GameSolveConfig()
+def _solved(pursuer, evader, capture_radius, horizon_s, config, progress) -> tuple:
     memo = (
         pursuer,
         evader,
@@ -102,7 +93,7 @@ def game_policy(
         float(horizon_s),
         tuple(sorted(asdict(config).items())),
     )
-    if memo not in _POLICIES:
+    if memo not in _SOLVED:
         import hjreach
         from hjreach import store
         from hjreach.policy import GamePolicy
@@ -116,31 +107,44 @@ def game_policy(
             (False, False, True),
             game.state_names,
         )
-        n = max(1, round(horizon_s / config.save_every))
-        times = np.linspace(0.0, horizon_s, n + 1)
+        times = np.linspace(0.0, horizon_s, max(1, round(horizon_s / config.save_every)) + 1)
         settings = hjreach.SolverSettings.with_accuracy(
             config.accuracy, dissipation=config.dissipation
         )
         ds, key, _ = store.cached_solve(
             game, grid, times, settings=settings, directory=config.cache_dir, progress=progress
         )
-        _POLICIES[memo] = (GamePolicy(ds, tie_tol=config.tie_tol), key, ds)
-    policy, key, _ = _POLICIES[memo]
+        _SOLVED[memo] = (GamePolicy(ds, tie_tol=config.tie_tol), key, ds)
+    return _SOLVED[memo]
+
+
+def game_policy(
+    pursuer: UnicycleLimits,
+    evader: UnicycleLimits,
+    capture_radius: float,
+    horizon_s: float,
+    config: GameSolveConfig | None = None,
+    progress: bool = True,
+):
+    """(GamePolicy, cache key) for this game: from memory, else the disk cache, else solved."""
+    policy, key, _ = _solved(
+        pursuer, evader, capture_radius, horizon_s, config or GameSolveConfig(), progress
+    )
     return policy, key
 
 
-def game_solution(pursuer, evader, capture_radius, horizon_s, config=None):
+def game_solution(
+    pursuer: UnicycleLimits,
+    evader: UnicycleLimits,
+    capture_radius: float,
+    horizon_s: float,
+    config: GameSolveConfig | None = None,
+    progress: bool = True,
+):
     """The solved value tube (xarray Dataset) behind game_policy."""
-    game_policy(pursuer, evader, capture_radius, horizon_s, config)
-    config = config or GameSolveConfig()
-    memo = (
-        pursuer,
-        evader,
-        float(capture_radius),
-        float(horizon_s),
-        tuple(sorted(asdict(config).items())),
-    )
-    return _POLICIES[memo][2]
+    return _solved(
+        pursuer, evader, capture_radius, horizon_s, config or GameSolveConfig(), progress
+    )[2]
 
 
 def in_grid(rel: Tensor, extent: float) -> Tensor:
