@@ -36,7 +36,7 @@ ACCURACIES = ("low", "medium", "high", "very_high")
 
 @dataclass(frozen=True)
 class GameSolveConfig:
-    """How the value tube is solved; every field is part of the cache key."""
+    """How the value tube is solved (the disk cache key hashes these) and read (the last two)."""
 
     shape: tuple[int, int, int] = (101, 101, 64)
     extent: float = 15.0  # [m] the grid spans [-extent, extent]^2 x [-pi, pi)
@@ -45,6 +45,7 @@ class GameSolveConfig:
     dissipation: str = "global"
     cache_dir: str | None = None  # default: $HJREACH_CACHE, else ./cache/hjreach
     tie_tol: float = 1e-3
+    time_optimal: bool = True  # GamePolicy's costate at T(x) inside the tube (see hjreach.policy)
 
     def __post_init__(self) -> None:
         c = "GameSolveConfig"
@@ -114,7 +115,8 @@ def _solved(pursuer, evader, capture_radius, horizon_s, config, progress) -> tup
         ds, key, _ = store.cached_solve(
             game, grid, times, settings=settings, directory=config.cache_dir, progress=progress
         )
-        _SOLVED[memo] = (GamePolicy(ds, tie_tol=config.tie_tol), key, ds)
+        policy = GamePolicy(ds, tie_tol=config.tie_tol, time_optimal=config.time_optimal)
+        _SOLVED[memo] = (policy, key, ds)
     return _SOLVED[memo]
 
 
