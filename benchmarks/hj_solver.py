@@ -261,6 +261,7 @@ def main(argv=None):
     p.add_argument("--extent", type=float, default=12.0)
     p.add_argument("--repeats", type=int, default=3, help="best of N for hjreach")
     p.add_argument("--reference-repeats", type=int, default=1, help="best of N for the reference")
+    p.add_argument("--accuracies", default=",".join(hjreach.ACCURACIES))
     p.add_argument("--skip-large", action="store_true")
     p.add_argument("--large-reference", action="store_true")
     p.add_argument("--skip-accuracy", action="store_true")
@@ -275,7 +276,7 @@ def main(argv=None):
         shape,
         args.extent,
         args.horizon,
-        list(hjreach.ACCURACIES),
+        args.accuracies.split(","),
         args.repeats,
         ref_repeats=args.reference_repeats,
     )
