@@ -46,6 +46,7 @@ class GameSolveConfig:
     cache_dir: str | None = None  # default: $HJREACH_CACHE, else ./cache/hjreach
     tie_tol: float = 1e-3
     time_optimal: bool = True  # GamePolicy's costate at T(x) inside the tube (see hjreach.policy)
+    hold: float = 0.2  # [s] inputs held this long land on switching surfaces; 0 = pure bang-bang
 
     def __post_init__(self) -> None:
         c = "GameSolveConfig"
@@ -60,6 +61,7 @@ class GameSolveConfig:
         check_choice(c, "accuracy", self.accuracy, ACCURACIES)
         check_choice(c, "dissipation", self.dissipation, ("global", "local", "local_local"))
         check_number(c, "tie_tol", self.tie_tol, 0.0, 1.0)
+        check_number(c, "hold", self.hold, 0.0, 1e3)
 
 
 def _symmetric_w(who: str, limits: UnicycleLimits) -> float:
@@ -115,7 +117,12 @@ def _solved(pursuer, evader, capture_radius, horizon_s, config, progress) -> tup
         ds, key, _ = store.cached_solve(
             game, grid, times, settings=settings, directory=config.cache_dir, progress=progress
         )
-        policy = GamePolicy(ds, tie_tol=config.tie_tol, time_optimal=config.time_optimal)
+        policy = GamePolicy(
+            ds,
+            tie_tol=config.tie_tol,
+            time_optimal=config.time_optimal,
+            hold=config.hold or None,
+        )
         _SOLVED[memo] = (policy, key, ds)
     return _SOLVED[memo]
 

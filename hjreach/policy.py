@@ -19,6 +19,7 @@ import xarray as xr
 
 from hjreach.dynamics import optimal_inputs, system_from_config
 from hjreach.grid import Grid
+from hjreach.sets import Box
 from hjreach.solver import time_to_reach
 
 
@@ -31,14 +32,29 @@ class GamePolicy:
     minimum-time game (the pursuer captures as early as the worst evader allows). Deep inside
     the tube grad V(., tau) is nearly flat and its direction is round-off. Outside the tube
     both choices coincide.
+
+    With `hold` (seconds an input is held, e.g. a 5 Hz world's 0.2 s) each bang-bang Box
+    component checks whether its switching function q_j changes sign within the hold: the
+    state is moved by that component's own effect, G[:, j] (u_j - rest_j) * hold, and q_j is
+    evaluated there. If the sign flips, the component takes the secant root, the input that
+    lands on the switching surface, instead of overshooting it and chattering across it.
     """
 
-    def __init__(self, solution: xr.Dataset, tie_tol: float = 1e-3, time_optimal: bool = True):
+    def __init__(
+        self,
+        solution: xr.Dataset,
+        tie_tol: float = 1e-3,
+        time_optimal: bool = True,
+        hold: float | None = None,
+    ):
         config = json.loads(solution.attrs["config"])
         self.game = system_from_config(config["game"])
         self.grid = Grid.from_config(config["grid"])
         self.tie_tol = float(tie_tol)
         self.time_optimal = bool(time_optimal)
+        if hold is not None and not hold > 0:
+            raise ValueError(f"hold must be None or > 0 seconds, got {hold}")
+        self.hold = hold
         self.times = jnp.asarray(solution["time_to_go"].values, jnp.float32)
         self.horizon = float(self.times[-1])
         self.values = jnp.asarray(solution["value"].values, jnp.float32)
@@ -46,7 +62,7 @@ class GamePolicy:
         ttr = time_to_reach(solution).values
         # Interpolating +inf would poison neighbours; a finite stand-in past the horizon maps back.
         self._ttr_table = jnp.asarray(np.where(np.isfinite(ttr), ttr, 2 * self.horizon))
-        self._controls = jax.jit(self._controls_impl)
+        self._controls = jax.jit(self._controls_impl, static_argnames="only")
         self._value = jax.jit(self._value_impl)
         self._ttr = jax.jit(self._ttr_impl)
         roles = dict(zip(self.game.player_names, (0, 1), strict=True))
@@ -60,10 +76,16 @@ class GamePolicy:
         u, d = self._controls(self.gradients, self._ttr_table, self.times, x, tau)
         return _like(u, like), _like(d, like)
 
+    def _one(self, role: int, states, time_to_go):
+        x, like = _to_jax(states)
+        tau = jnp.broadcast_to(_to_jax(time_to_go)[0], x.shape[:-1])
+        out = self._controls(self.gradients, self._ttr_table, self.times, x, tau, only=role)
+        return _like(out[role], like)
+
     def act(self, player: str, states, time_to_go):
         if player not in self._roles:
             raise ValueError(f"unknown player {player!r}; this game has {list(self._roles)}")
-        return self.controls(states, time_to_go)[self._roles[player]]
+        return self._one(self._roles[player], states, time_to_go)
 
     def pursuer(self, states, time_to_go):
         return self.act("pursuer", states, time_to_go)
@@ -108,18 +130,58 @@ class GamePolicy:
     def _value_impl(self, values, times, x, tau):
         return self._interp_in_time(values, times, x, tau)
 
-    def _controls_impl(self, gradients, ttr_table, times, x, tau):
+    def _costate(self, gradients, ttr_table, times, x, tau):
         if self.time_optimal:
             tau = jnp.minimum(tau, self.grid.interpolate(ttr_table, x))
         p = self._interp_in_time(gradients, times, x, tau)
+        return [p[..., i] for i in range(p.shape[-1])]
+
+    def _controls_impl(self, gradients, ttr_table, times, x, tau, only=None):
         comps = [x[..., i] for i in range(x.shape[-1])]
-        costate = [p[..., i] for i in range(p.shape[-1])]
-        u, d = optimal_inputs(self.game, comps, costate, self.tie_tol)
+        costate = self._costate(gradients, ttr_table, times, x, tau)
+        inputs = optimal_inputs(self.game, comps, costate, self.tie_tol)
         shape = x.shape[:-1]
-        return (
-            jnp.stack([jnp.broadcast_to(c, shape) for c in u], -1),
-            jnp.stack([jnp.broadcast_to(c, shape) for c in d], -1),
-        )
+        if self.hold is not None:
+            inputs = [
+                self._land_on_switch(
+                    u, matrix_fn, s, comps, costate, gradients, ttr_table, times, x, tau
+                )
+                if isinstance(s, Box)
+                else u
+                for u, (_, matrix_fn, s, _) in zip(inputs, self.game.players(), strict=True)
+            ]
+        return tuple(jnp.stack([jnp.broadcast_to(c, shape) for c in u], -1) for u in inputs)
+
+    def _land_on_switch(
+        self, u, matrix_fn, box, comps, costate, gradients, ttr_table, times, x, tau
+    ):
+        g = matrix_fn(comps)
+        out = []
+        for j, (lo, hi) in enumerate(zip(box.lo, box.hi, strict=True)):
+            rest = min(max(0.0, lo), hi)
+            col = [g[i][j] for i in range(len(comps))]
+            q = sum(c * p for c, p in zip(col, costate, strict=True))
+            moved = jnp.stack(
+                [xi + self.hold * c * (u[j] - rest) for xi, c in zip(comps, col, strict=True)], -1
+            )
+            moved = self._wrap(moved)
+            p2 = self._costate(gradients, ttr_table, times, moved, tau)
+            col2 = [row[j] for row in matrix_fn([moved[..., i] for i in range(len(comps))])]
+            q2 = sum(c * p for c, p in zip(col2, p2, strict=True))
+            crossed = q * q2 < 0
+            frac = jnp.clip(q / jnp.where(crossed, q - q2, 1.0), 0.0, 1.0)
+            out.append(jnp.where(crossed, rest + (u[j] - rest) * frac, u[j]))
+        return out
+
+    def _wrap(self, x):
+        cols = []
+        for i in range(x.shape[-1]):
+            c = x[..., i]
+            if self.grid.periodic[i]:
+                period = self.grid.hi[i] - self.grid.lo[i]
+                c = jnp.mod(c - self.grid.lo[i], period) + self.grid.lo[i]
+            cols.append(c)
+        return jnp.stack(cols, -1)
 
     def _ttr_impl(self, table, x):
         t = self.grid.interpolate(table, x)

@@ -14,10 +14,14 @@ HORIZON = 5.0
 
 
 @pytest.fixture(scope="module")
-def policy():
+def solution():
     grid = hjreach.RelativeUnicycleGame.default_grid((41, 41, 32), extent=10.0)
-    sol = hjreach.solve(GAME, grid, np.linspace(0, HORIZON, 11), progress=False)
-    return GamePolicy(sol)
+    return hjreach.solve(GAME, grid, np.linspace(0, HORIZON, 11), progress=False)
+
+
+@pytest.fixture(scope="module")
+def policy(solution):
+    return GamePolicy(solution)
 
 
 def rel_rate(x, u, d):
@@ -100,3 +104,19 @@ def test_controls_respect_the_bounds(policy):
     assert np.all((d[:, 0] >= 0) & (d[:, 0] <= 2.5) & (np.abs(d[:, 1]) <= 2))
     inside = policy.contains(x)
     assert inside.dtype == bool and (~inside).any() and inside.any()
+
+
+def test_held_inputs_land_on_the_switching_surface_instead_of_crossing_it(solution, policy):
+    """An evader slightly left of dead ahead: bang-bang turns at full rate and overshoots
+    within a 0.2 s hold; the held policy turns just enough."""
+    held = GamePolicy(solution, hold=0.2)
+    x = np.array([[4.0, 0.1, 0.0]])
+    assert policy.pursuer(x, HORIZON)[0, 1] == GAME.pursuer_w_max
+    w = held.pursuer(x, HORIZON)[0, 1]
+    assert 0 < w < GAME.pursuer_w_max
+    bearing = math.atan2(0.1, 4.0)
+    assert abs(w * 0.2 - bearing) < 0.6 * bearing  # about the turn that points at the evader
+    far = np.array([[1.0, 3.0, 0.0]])  # far off the surface: still bang-bang
+    np.testing.assert_array_equal(held.pursuer(far, HORIZON), policy.pursuer(far, HORIZON))
+    with pytest.raises(ValueError, match="hold"):
+        GamePolicy(solution, hold=0.0)

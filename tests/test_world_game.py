@@ -108,12 +108,6 @@ def test_game_pursuer_is_not_much_later_than_hji_against_scripted_evaders(result
     assert (t <= hji[ok] + 3.5).all()
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="the bang-bang turn command held for dt = 0.2 s chatters across the switching "
-    "surface, so the game pursuer zig-zags behind an evader fleeing straight ahead and loses "
-    "much of its 0.5 m/s speed margin",
-)
 def test_game_pursuer_is_not_much_later_than_hji_against_a_straight_fleer(results):
     hji = results.hji_time.values
     ok = np.isfinite(hji)
