@@ -131,30 +131,31 @@ class GamePolicy:
         return self._interp_in_time(values, times, x, tau)
 
     def _costate(self, gradients, ttr_table, times, x, tau):
+        """grad V components at x, and the time-to-go they were taken at."""
         if self.time_optimal:
             tau = jnp.minimum(tau, self.grid.interpolate(ttr_table, x))
         p = self._interp_in_time(gradients, times, x, tau)
-        return [p[..., i] for i in range(p.shape[-1])]
+        return [p[..., i] for i in range(p.shape[-1])], tau
 
     def _controls_impl(self, gradients, ttr_table, times, x, tau, only=None):
         comps = [x[..., i] for i in range(x.shape[-1])]
-        costate = self._costate(gradients, ttr_table, times, x, tau)
+        costate, tau = self._costate(gradients, ttr_table, times, x, tau)
         inputs = optimal_inputs(self.game, comps, costate, self.tie_tol)
         shape = x.shape[:-1]
         if self.hold is not None:
+            players = self.game.players()
             inputs = [
                 self._land_on_switch(
-                    u, matrix_fn, s, comps, costate, gradients, ttr_table, times, x, tau
+                    u, players[role][1], players[role][2], comps, costate, gradients, times, tau
                 )
-                if isinstance(s, Box)
+                if isinstance(players[role][2], Box) and only in (None, role)
                 else u
-                for u, (_, matrix_fn, s, _) in zip(inputs, self.game.players(), strict=True)
+                for role, u in enumerate(inputs)
             ]
         return tuple(jnp.stack([jnp.broadcast_to(c, shape) for c in u], -1) for u in inputs)
 
-    def _land_on_switch(
-        self, u, matrix_fn, box, comps, costate, gradients, ttr_table, times, x, tau
-    ):
+    def _land_on_switch(self, u, matrix_fn, box, comps, costate, gradients, times, tau):
+        # The moved state keeps the costate's time-to-go: it is one hold away.
         g = matrix_fn(comps)
         out = []
         for j, (lo, hi) in enumerate(zip(box.lo, box.hi, strict=True)):
@@ -165,7 +166,8 @@ class GamePolicy:
                 [xi + self.hold * c * (u[j] - rest) for xi, c in zip(comps, col, strict=True)], -1
             )
             moved = self._wrap(moved)
-            p2 = self._costate(gradients, ttr_table, times, moved, tau)
+            p2 = self._interp_in_time(gradients, times, moved, tau)
+            p2 = [p2[..., i] for i in range(p2.shape[-1])]
             col2 = [row[j] for row in matrix_fn([moved[..., i] for i in range(len(comps))])]
             q2 = sum(c * p for c, p in zip(col2, p2, strict=True))
             crossed = q * q2 < 0
