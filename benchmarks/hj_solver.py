@@ -15,7 +15,9 @@ Writes results/benchmarks/hj_solver.md and .json.
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import os
 import time
 
 import jax
@@ -77,6 +79,7 @@ def unicycle_rows(shape, extent, horizon, accuracies, repeats, with_reference=Tr
         steps = int(sol["steps"].values.sum())
         ours = sol["value"].values[-1]
         row = {
+            **_stamp(),
             "case": "relative_unicycle",
             "accuracy": acc,
             "scheme": settings.scheme,
@@ -131,6 +134,7 @@ def accuracy_rows(horizon=1.0, ref_shape=(101, 101), repeats=3):
     ref_err = oracle_error(game, ref_grid, ref[-1], horizon)
     rows = [
         {
+            **_stamp(),
             "case": "holonomic_oracle",
             "solver": "hj_reachability",
             "accuracy": "very_high",
@@ -157,6 +161,7 @@ def accuracy_rows(horizon=1.0, ref_shape=(101, 101), repeats=3):
             )
             err = oracle_error(game, grid, sol["value"].values[-1], horizon)
             row = {
+                **_stamp(),
                 "case": "holonomic_oracle",
                 "solver": "hjreach",
                 "accuracy": "very_high",
@@ -177,7 +182,18 @@ def accuracy_rows(horizon=1.0, ref_shape=(101, 101), repeats=3):
     return rows, best, ref_s, ref_err
 
 
-def markdown(uni, large, acc_rows, best, ref_s, ref_err, peak, peak_text) -> str:
+def markdown(rows, peak, peak_text) -> str:
+    order = list(hjreach.ACCURACIES)
+    uni = sorted(
+        (r for r in rows if r["case"] == "relative_unicycle"),
+        key=lambda r: order.index(r["accuracy"]),
+    )
+    large = next((r for r in rows if r["case"] == "relative_unicycle_large"), None)
+    acc_rows = [r for r in rows if r["case"] == "holonomic_oracle"]
+    ref = next((r for r in acc_rows if r["solver"] == "hj_reachability"), None)
+    ref_s, ref_err = (ref["seconds"], ref["oracle_error"]) if ref else (None, None)
+    reached = [r for r in acc_rows if r.get("reaches_reference_error")]
+    best = min(reached, key=lambda r: r["seconds"]) if reached else None
     lines = [
         "# hjreach vs hj_reachability 0.7.0",
         "",
@@ -195,8 +211,8 @@ def markdown(uni, large, acc_rows, best, ref_s, ref_err, peak, peak_text) -> str
         "",
         "| accuracy | grid | horizon [s] | steps | ours [s] | reference [s] | speedup | ours "
         "ns/pt/step | ref ns/pt/step | GFLOP/s (% peak) | max abs diff | same, edge nodes "
-        "included | reference vs itself perturbed by 1e-7 |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "included | reference vs itself perturbed by 1e-7 | load avg |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in uni:
         lines.append(
@@ -205,7 +221,7 @@ def markdown(uni, large, acc_rows, best, ref_s, ref_err, peak, peak_text) -> str
             f"{r['ours_ns_per_point_step']:.1f} | {r['reference_ns_per_point_step']:.1f} | "
             f"{r['ours_gflops']:.1f} ({100 * r['ours_gflops'] / peak:.1f} %) | "
             f"{r['max_abs_diff']:.1e} | {r['max_abs_diff_band_with_edges']:.1e} | "
-            f"{r['reference_roundoff_floor']:.1e} |"
+            f"{r['reference_roundoff_floor']:.1e} | {r.get('load_avg', float('nan')):.1f} |"
         )
     if large:
         r = large
@@ -246,11 +262,40 @@ def markdown(uni, large, acc_rows, best, ref_s, ref_err, peak, peak_text) -> str
                 f"{best['seconds']:.4f} s = **1/{ref_s / best['seconds']:.0f}** of the "
                 "reference's time (target: at most 1/30).",
             ]
-    lines += ["", "Command: `python -m benchmarks.hj_solver " + ARGS + "`", ""]
+    commands = sorted({r.get("command", "") for r in rows})
+    lines += [
+        "",
+        "Load avg: the 1-minute load average when the row was measured (2 cores; other work on "
+        "the machine slows hjreach, which uses both cores, more than the reference).",
+        "",
+        "Commands (rows were measured by):",
+        "",
+    ]
+    lines += [f"- `python -m benchmarks.hj_solver{(' ' + c) if c else ''}`" for c in commands]
+    lines.append("")
     return "\n".join(lines)
 
 
 ARGS = ""
+
+
+def _stamp() -> dict:
+    return {
+        "command": ARGS,
+        "measured_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "load_avg": round(os.getloadavg()[0], 2),
+    }
+
+
+def merge(old: list[dict], new: list[dict]) -> list[dict]:
+    """Rows of `new` replace the rows of `old` they re-measure."""
+
+    def key(r):
+        return (r["case"], r.get("accuracy"), r.get("grid"), r.get("solver"), r.get("dissipation"))
+
+    cases = {r["case"] for r in new if r["case"] == "holonomic_oracle"}
+    fresh = {key(r) for r in new}
+    return [r for r in old if key(r) not in fresh and r["case"] not in cases] + new
 
 
 def main(argv=None):
@@ -266,6 +311,9 @@ def main(argv=None):
     p.add_argument("--large-reference", action="store_true")
     p.add_argument("--skip-accuracy", action="store_true")
     p.add_argument("--out-name", default="hj_solver")
+    p.add_argument(
+        "--update", action="store_true", help="replace only the re-measured rows of the table"
+    )
     args = p.parse_args(argv)
     import sys
 
@@ -288,13 +336,12 @@ def main(argv=None):
         )[0]
         large["case"] = "relative_unicycle_large"
         rows.append(large)
-    acc_rows, best, ref_s, ref_err = ([], None, None, None)
     if not args.skip_accuracy:
-        acc_rows, best, ref_s, ref_err = accuracy_rows()
-        rows += acc_rows
-    report.write(
-        args.out_name, rows, markdown(uni, large, acc_rows, best, ref_s, ref_err, peak, peak_text)
-    )
+        rows += accuracy_rows()[0]
+    path = report.RESULTS / f"{args.out_name}.json"
+    if args.update and path.exists():
+        rows = merge(json.loads(path.read_text()), rows)
+    report.write(args.out_name, rows, markdown(rows, peak, peak_text))
     print(f"wrote {report.RESULTS / (args.out_name + '.md')}")
 
 
