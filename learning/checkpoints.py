@@ -1,0 +1,57 @@
+"""Checkpoints: weights, optimiser and RNG state and the full config that made them.
+
+Written to a temporary file in the same folder and renamed, so a run killed mid-write leaves the
+previous checkpoint intact. Read with torch.load(weights_only=True): only tensors and plain
+containers are unpickled, never arbitrary code; the config travels as a JSON string.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+FORMAT = "hjpursuit-checkpoint/1"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint is missing, unreadable or of the wrong kind."""
+
+
+def save(path: str | os.PathLike, kind: str, config: dict, **state: Any) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    payload = {"format": FORMAT, "kind": kind, "config": json.dumps(config), **state}
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        torch.save(payload, tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
+    return path
+
+
+def load(path: str | os.PathLike, kind: str | None = None, field: str = "checkpoint") -> dict:
+    """The payload with 'config' parsed back into a dict. `field` names the config field that
+    pointed here, for the error message."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{field} = {str(path)!r}: no such checkpoint file")
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as e:  # a truncated or foreign file: say which, not a pickle traceback
+        raise CheckpointError(
+            f"{field} = {str(path)!r} is not a readable checkpoint: {e}"
+        ) from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise CheckpointError(f"{field} = {str(path)!r} is not a {FORMAT} file")
+    if kind is not None and payload.get("kind") != kind:
+        raise CheckpointError(
+            f"{field} = {str(path)!r} holds a {payload.get('kind')!r} checkpoint, expected {kind!r}"
+        )
+    payload["config"] = json.loads(payload["config"])
+    return payload

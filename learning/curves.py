@@ -1,0 +1,77 @@
+"""Training curves: one row per iteration, to CSV and to a PNG against env steps and
+wall-clock; and the tqdm progress bar (stderr) that shows the current capture rate."""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+
+
+def write_csv(rows: Sequence[dict], path: str | os.PathLike) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, keys)
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, path)
+    return path
+
+
+def read_csv(path: str | os.PathLike) -> list[dict]:
+    with open(path, newline="") as f:
+        return [
+            {k: float(v) if v != "" else math.nan for k, v in r.items()} for r in csv.DictReader(f)
+        ]
+
+
+def plot_curves(
+    runs: dict[str, Sequence[dict]],
+    path: str | os.PathLike,
+    metrics: Sequence[str] = ("reward", "capture_rate", "value_loss", "surrogate_loss"),
+) -> Path:
+    """One row per metric, columns: against env steps and against wall-clock minutes; one line
+    per run (label -> rows)."""
+    metrics = [m for m in metrics if any(m in r for rows in runs.values() for r in rows)]
+    fig, axes = plt.subplots(
+        len(metrics), 2, figsize=(10, 2.6 * len(metrics)), squeeze=False, constrained_layout=True
+    )
+    for label, rows in runs.items():
+        steps = [r["env_steps"] for r in rows]
+        minutes = [r["wall_s"] / 60 for r in rows]
+        for i, m in enumerate(metrics):
+            ys = [r.get(m, math.nan) for r in rows]
+            axes[i, 0].plot(steps, ys, label=label, lw=1.2)
+            axes[i, 1].plot(minutes, ys, label=label, lw=1.2)
+            axes[i, 0].set_ylabel(m)
+    axes[-1, 0].set_xlabel("env steps")
+    axes[-1, 1].set_xlabel("wall-clock [min]")
+    axes[0, 1].legend(fontsize=8)
+    for ax in axes.flat:
+        ax.grid(alpha=0.3)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def progress(total: int, initial: int, desc: str, enabled: bool = True):
+    from tqdm import tqdm
+
+    return tqdm(
+        total=total, initial=initial, desc=desc, file=sys.stderr, disable=not enabled, leave=False
+    )

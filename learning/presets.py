@@ -1,0 +1,81 @@
+"""Run sizes: `smoke` (seconds, CI), `quick` (the default, a 2-core CPU), `paper` (the paper's
+sizes, for a GPU). A preset is only a set of config values; any field can still be overridden.
+"""
+
+from __future__ import annotations
+
+from evaders.checks import ConfigError
+
+PRESETS = ("smoke", "quick", "paper")
+
+TEACHER = {
+    "smoke": dict(
+        num_envs=64,
+        iterations=6,
+        checkpoint_every=2,
+        eval_every=0,
+        eval_ics=50,
+        net=dict(
+            actor_hidden=(32, 32), critic_hidden=(32, 32), encoder_hidden=(32,), lstm_hidden=32
+        ),
+    ),
+    "quick": dict(
+        num_envs=1024,
+        iterations=250,
+        checkpoint_every=25,
+        eval_every=10,
+        eval_ics=500,
+        net=dict(
+            actor_hidden=(128, 128), critic_hidden=(128, 128), encoder_hidden=(64,), lstm_hidden=64
+        ),
+    ),
+    "paper": dict(
+        num_envs=4096,
+        iterations=4001,
+        checkpoint_every=100,
+        eval_every=100,
+        eval_ics=500,
+        net=dict(
+            actor_hidden=(512, 256, 128),
+            critic_hidden=(512, 256, 128),
+            encoder_hidden=(512, 256, 128),
+            lstm_hidden=256,
+        ),
+    ),
+}
+
+STUDENT = {
+    "smoke": dict(
+        num_envs=32,
+        iterations=6,
+        chunk_steps=10,
+        checkpoint_every=2,
+        eval_every=0,
+        eval_ics=50,
+        net=dict(lstm_hidden=32, latent_hidden=(32,), policy_hidden=(32, 32)),
+    ),
+    "quick": dict(
+        num_envs=256,
+        iterations=1500,
+        chunk_steps=20,
+        checkpoint_every=100,
+        eval_every=100,
+        eval_ics=500,
+        net=dict(lstm_hidden=128, latent_hidden=(64,), policy_hidden=(128, 128)),
+    ),
+    "paper": dict(
+        num_envs=8000,
+        iterations=4001,
+        chunk_steps=10,
+        checkpoint_every=100,
+        eval_every=100,
+        eval_ics=500,
+        net=dict(lstm_hidden=256, latent_hidden=(128,), policy_hidden=(512, 256, 128)),
+    ),
+}
+
+
+def preset(table: dict, name: str, owner: str) -> dict:
+    if name not in table:
+        raise ConfigError(f"{owner}.preset = {name!r} is not one of {', '.join(PRESETS)}")
+    return {k: dict(v) if isinstance(v, dict) else v for k, v in table[name].items()}
