@@ -237,7 +237,9 @@ def train(
     out = Path(out)
     dev = torch.device(cfg.device)
     ck_path = out / "checkpoint.pt"
-    policy = ActorCritic(cfg.arch, cfg.future_steps, cfg.net).to(dev)
+    with torch.random.fork_rng(devices=[]):  # the initial weights come from the seed alone
+        torch.manual_seed(cfg.seed)
+        policy = ActorCritic(cfg.arch, cfg.future_steps, cfg.net).to(dev)
     algo = PPO(policy, cfg.ppo)
     history: list[dict] = []
     start, wall0 = 0, 0.0
