@@ -1,0 +1,450 @@
+"""The DAgger student: a recurrent policy distilled from a teacher, on true state ("full") or on
+the Kalman filter's mean and covariance under a limited field of view ("partial").
+
+    python -m learning.student --preset quick --teacher runs/teacher-random/checkpoint.pt \
+        --mode partial --seed 0 --out runs/student-random [--evader dubins] [--device cuda]
+    python -m learning.student --teacher game --mode partial --out runs/student-game
+
+The student's LSTM reads, every step, its observation and the action it took last, and keeps
+its state over the whole episode: it is zeroed only where an episode starts, never every
+rollout (the release restarts it every 10 steps). Each iteration rolls the world forward
+`chunk_steps` steps (the executed action is the teacher's with probability beta, else the
+student's), then takes one truncated-BPTT step over the chunk from the LSTM state the chunk
+began with. Loss: MSE(z_hat, z*) + MSE(a, a_teacher) with z* = E*(future) of a lookahead
+teacher; action only for teachers without a latent (reactive, the HJI game pursuer).
+Checkpoints and resume follow learning.teacher (segments seeded from (seed, segment)).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import Tensor
+
+import evaders as evaders_pkg
+from evaders.checks import ConfigError, check_choice, check_int, check_number
+from learning import checkpoints, curves, presets
+from learning import pursuers as pursuers_pkg
+from learning.env import PursuitEvasionEnv, WorldConfig
+from learning.features import ActionScale, rel_features, var_features
+from learning.networks import Student, StudentNetConfig
+from learning.pursuers import Pursuer
+from learning.sensing import DetectorConfig, SensingConfig
+from learning.teacher import (
+    TeacherPursuer,
+    _Parser,
+    check_evader,
+    load_teacher,
+    segment_seed,
+)
+
+GAME_TEACHER = "game"  # the HJI game pursuer of learning.pursuers, instead of a checkpoint
+
+
+@dataclass(frozen=True)
+class StudentConfig:
+    teacher: str = GAME_TEACHER  # a teacher checkpoint path, or "game"
+    mode: str = "partial"  # "full": true relative state; "partial": KF estimate, limited FOV
+    evader: str = ""  # "": the teacher's evader ("game" for the game teacher)
+    seed: int = 0
+    num_envs: int = 256
+    iterations: int = 1500
+    chunk_steps: int = 20  # steps per rollout and per truncated-BPTT window
+    lr: float = 5e-3
+    lr_milestones: tuple[float, float] = (0.4, 0.8)  # fractions of the run
+    lr_decay: float = 0.2
+    beta_start: float = 0.0  # probability the teacher's action is executed
+    beta_end: float = 0.0
+    beta_decay: float = 0.0  # fraction of the run over which beta goes linearly start -> end
+    latent_coef: float = 1.0
+    max_grad_norm: float = 1.0
+    fov: float = 1.54  # [rad] the camera of the partial mode
+    checkpoint_every: int = 100
+    eval_every: int = 100
+    eval_ics: int = 500
+    max_minutes: float = 0.0
+    device: str = "cpu"
+    evader_params: dict = field(default_factory=dict)
+    net: StudentNetConfig = field(default_factory=StudentNetConfig)
+
+    def __post_init__(self) -> None:
+        c = "StudentConfig"
+        check_choice(c, "mode", self.mode, ("full", "partial"))
+        check_int(c, "seed", self.seed, 0)
+        check_int(c, "num_envs", self.num_envs, 1)
+        check_int(c, "iterations", self.iterations, 1)
+        check_int(c, "chunk_steps", self.chunk_steps, 1)
+        check_number(c, "lr", self.lr, 0.0, 1.0, lo_open=True)
+        for i, m in enumerate(self.lr_milestones):
+            check_number(c, f"lr_milestones[{i}]", m, 0.0, 1.0)
+        object.__setattr__(self, "lr_milestones", tuple(self.lr_milestones))
+        check_number(c, "lr_decay", self.lr_decay, 0.0, 1.0, lo_open=True)
+        check_number(c, "beta_start", self.beta_start, 0.0, 1.0)
+        check_number(c, "beta_end", self.beta_end, 0.0, 1.0)
+        check_number(c, "beta_decay", self.beta_decay, 0.0, 1.0)
+        check_number(c, "latent_coef", self.latent_coef, 0.0, 1e6)
+        check_number(c, "max_grad_norm", self.max_grad_norm, 0.0, 1e6, lo_open=True)
+        check_number(c, "fov", self.fov, 0.0, 2 * math.pi, lo_open=True)
+        check_int(c, "checkpoint_every", self.checkpoint_every, 1)
+        check_int(c, "eval_every", self.eval_every, 0)
+        check_int(c, "eval_ics", self.eval_ics, 1)
+        check_number(c, "max_minutes", self.max_minutes, 0.0, math.inf)
+        if isinstance(self.net, dict):
+            object.__setattr__(self, "net", StudentNetConfig(**self.net))
+        if self.device.startswith("cuda") and not torch.cuda.is_available():
+            raise ConfigError(f"{c}.device = {self.device!r} but no CUDA device is available")
+        # the teacher is checked now, so a bad pointer fails before any training
+        if self.teacher == GAME_TEACHER:
+            tcfg = None
+            default_evader = "game"
+        else:
+            _, tcfg = load_teacher(self.teacher, f"{c}.teacher")
+            if tcfg.arch == "lookback":
+                raise ConfigError(
+                    f"{c}.teacher = {self.teacher!r} is a lookback (recurrent, latent-free) "
+                    "teacher; distil from a lookahead, reactive or the 'game' teacher"
+                )
+            if tcfg.arch == "lookahead" and tcfg.net.latent_dim != self.net.latent_dim:
+                raise ConfigError(
+                    f"{c}.net.latent_dim = {self.net.latent_dim} does not match the teacher's "
+                    f"latent_dim = {tcfg.net.latent_dim} ({self.teacher})"
+                )
+            default_evader = tcfg.evader
+        object.__setattr__(self, "evader", check_evader(c, self.evader or default_evader))
+
+    @property
+    def teacher_config(self):
+        return None if self.teacher == GAME_TEACHER else load_teacher(self.teacher)[1]
+
+    def to_dict(self) -> dict:
+        return json.loads(json.dumps(dataclasses.asdict(self)))
+
+    @classmethod
+    def from_dict(cls, d: dict) -> StudentConfig:
+        return cls(**d)
+
+    @classmethod
+    def from_preset(cls, name: str = "quick", **overrides) -> StudentConfig:
+        d = presets.preset(presets.STUDENT, name, "StudentConfig")
+        d["net"] = {**d.get("net", {}), **overrides.pop("net", {})}
+        return cls(**{**d, **overrides})
+
+    def sensing(self) -> SensingConfig | None:
+        return (
+            SensingConfig(detector=DetectorConfig(fov=self.fov)) if self.mode == "partial" else None
+        )
+
+    def world(self, seed: int, num_envs: int | None = None) -> WorldConfig:
+        t = self.teacher_config
+        return WorldConfig(
+            num_envs=num_envs or self.num_envs,
+            future_steps=t.future_steps if t else 8,
+            lag_tau=t.lag_tau if t else 0.0,
+            stagger_start=True,
+            seed=seed,
+            device=self.device,
+        )
+
+    def beta(self, it: int) -> float:
+        span = self.beta_decay * self.iterations
+        frac = 1.0 if span <= 0 else min(1.0, it / span)
+        return self.beta_start + (self.beta_end - self.beta_start) * frac
+
+    def lr_at(self, it: int) -> float:
+        passed = sum(it >= m * self.iterations for m in self.lr_milestones)
+        return self.lr * self.lr_decay**passed
+
+
+def student_obs(mode: str, obs) -> Tensor:
+    if mode == "full":
+        return rel_features(obs.rel).float()
+    return torch.cat(
+        (
+            rel_features(obs.estimate),
+            var_features(obs.var),
+            obs.detected.to(obs.estimate.dtype).unsqueeze(-1),
+        ),
+        -1,
+    ).float()
+
+
+class TeacherLabels:
+    """The teacher's action (in [-1, 1]^2) and latent (or None) for the world's observation."""
+
+    def __init__(self, cfg: StudentConfig):
+        if cfg.teacher == GAME_TEACHER:
+            self.pursuer = pursuers_pkg.make("game", progress=False)
+        else:
+            policy, _ = load_teacher(cfg.teacher)
+            self.pursuer = TeacherPursuer(policy.to(cfg.device))
+        self.has_latent = isinstance(self.pursuer, TeacherPursuer) and (
+            self.pursuer.policy.encoder is not None
+        )
+
+    def bind(self, world: WorldConfig) -> None:
+        self.pursuer.bind(world)
+        self.scale = ActionScale(world.pursuer, device=world.device)
+
+    def __call__(self, obs) -> tuple[Tensor, Tensor | None]:
+        if isinstance(self.pursuer, TeacherPursuer):
+            a = self.pursuer.act_normalised(obs)
+            return a, self.pursuer.latent
+        with torch.no_grad():
+            u = self.pursuer.act(obs)
+        return self.scale.to_action(u.float()), None
+
+
+class StudentPursuer(Pursuer):
+    """A trained student as a pursuer for learning.evaluate (greedy, clipped mean); partial
+    students act on the Kalman estimate, so evaluate them with sensing."""
+
+    def __init__(self, student: Student):
+        self.student = student
+        self.source = "estimate" if student.mode == "partial" else "truth"
+
+    def bind(self, config) -> None:
+        super().bind(config)
+        self.scale = ActionScale(config.pursuer, device=config.device)
+        self.hidden = self.student.init_hidden(config.num_envs, config.device)
+        self.prev = torch.zeros(config.num_envs, 2, device=config.device)
+
+    def reset(self, ids=None) -> None:
+        if ids is None:
+            ids = slice(None)
+        self.prev[ids] = 0.0
+        for h in self.hidden:
+            h[:, ids] = 0.0
+
+    @torch.no_grad()
+    def act(self, obs) -> Tensor:
+        if self.source == "estimate":
+            self.state(obs)  # a clear error when the world has no sensing
+        inp = torch.cat((student_obs(self.student.mode, obs), self.prev), -1)
+        _, a, self.hidden = self.student.step(inp, self.hidden)
+        self.prev = a.clamp(-1.0, 1.0)
+        return self.scale.to_command(self.prev).to(obs.rel.dtype)
+
+
+def load_student(path, field: str = "student") -> tuple[Student, StudentConfig]:
+    ck = checkpoints.load(path, "student", field)
+    cfg = StudentConfig.from_dict(ck["config"])
+    student = Student(cfg.mode, cfg.net)
+    student.load_state_dict(ck["model"])
+    return student.eval(), cfg
+
+
+def evaluate_student(student: Student, cfg: StudentConfig, n_ics: int, evader: str | None = None):
+    """(capture rate, mean time-to-capture) on the fixed ICs (seed 0) in the student's mode."""
+    from learning.evaluate import initial_conditions, run_episodes
+
+    world = dataclasses.replace(cfg.world(0, n_ics), stagger_start=False)
+    ics = initial_conditions(n_ics, 0, world)
+    ev = evaders_pkg.make(evader or cfg.evader, **cfg.evader_params)
+    was = student.training
+    student.eval()
+    out = run_episodes(StudentPursuer(student), ev, ics, world, cfg.sensing())
+    student.train(was)
+    cap = out["captured"]
+    return float(cap.mean()), float(np.nanmean(out["time_to_capture"])) if cap.any() else math.nan
+
+
+def train(
+    cfg: StudentConfig,
+    out: str | Path,
+    *,
+    progress: bool = True,
+    resume: bool = True,
+    stop_after: int | None = None,
+) -> dict:
+    out = Path(out)
+    dev = torch.device(cfg.device)
+    ck_path = out / "checkpoint.pt"
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(cfg.seed)
+        student = Student(cfg.mode, cfg.net).to(dev)
+    opt = torch.optim.Adam(student.parameters(), lr=cfg.lr)
+    history: list[dict] = []
+    start, wall0 = 0, 0.0
+    if resume and ck_path.exists():
+        ck = checkpoints.load(ck_path, "student", "checkpoint")
+        if ck["config"] != cfg.to_dict():
+            diff = [k for k in cfg.to_dict() if ck["config"].get(k) != cfg.to_dict()[k]]
+            raise ConfigError(
+                f"{ck_path} was made by a different config (fields: {', '.join(diff)}); "
+                "use another --out or remove it"
+            )
+        student.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        start, history = int(ck["iteration"]), list(ck["history"])
+        wall0 = history[-1]["wall_s"] if history else 0.0
+        if ck.get("final"):
+            return {"student": student.eval(), "history": history, "checkpoint": ck_path}
+
+    labels = TeacherLabels(cfg)
+    n, T = cfg.num_envs, cfg.chunk_steps
+    t0 = time.perf_counter() - wall0
+    bar = curves.progress(cfg.iterations, start, f"student {cfg.mode} vs {cfg.evader}", progress)
+    env = None
+    done_here = 0
+    for it in range(start, cfg.iterations):
+        if it % cfg.checkpoint_every == 0 or env is None:
+            seg = segment_seed(cfg.seed, it // cfg.checkpoint_every)
+            world = cfg.world(seg)
+            env = PursuitEvasionEnv(world, cfg.evader, sensing=cfg.sensing(), **cfg.evader_params)
+            labels.bind(world)
+            scale = ActionScale(world.pursuer, device=dev)
+            obs = env.reset()
+            gen = torch.Generator(device=dev).manual_seed(seg)
+            hidden = student.init_hidden(n, dev)
+            prev = torch.zeros(n, 2, device=dev)
+            starts = torch.ones(n, dtype=torch.bool, device=dev)
+        for g in opt.param_groups:
+            g["lr"] = cfg.lr_at(it)
+        beta = cfg.beta(it)
+
+        h0 = tuple(h.clone() for h in hidden)
+        inputs, start_flags, a_teacher, z_teacher = [], [], [], []
+        ended = caught = 0
+        with torch.no_grad():
+            for _ in range(T):
+                inp = torch.cat((student_obs(cfg.mode, obs), prev), -1)
+                student.norm.update(inp)
+                _, a_s, hidden = student.step(inp, hidden, starts)
+                a_t, z_t = labels(obs)
+                inputs.append(inp)
+                start_flags.append(starts)
+                a_teacher.append(a_t.clone())
+                z_teacher.append(None if z_t is None else z_t.clone())
+                a = a_s.clamp(-1.0, 1.0)
+                if beta > 0:
+                    pick = torch.rand(n, generator=gen, device=dev) < beta
+                    a = torch.where(pick.unsqueeze(-1), a_t, a)
+                obs, _, done, info = env.step(scale.to_command(a).to(env.dtype))
+                done = done.clone()
+                if done.any():
+                    ended += int(done.sum())
+                    caught += int(info["captured"].sum())
+                    labels.pursuer.reset(done)
+                prev = a * (~done).unsqueeze(-1)
+                starts = done
+
+        z_hat, a_hat = student.sequence(torch.stack(inputs), h0, torch.stack(start_flags))
+        action_loss = (a_hat - torch.stack(a_teacher)).square().mean()
+        loss = action_loss
+        latent_loss = torch.zeros(())
+        if labels.has_latent:
+            latent_loss = (z_hat - torch.stack(z_teacher)).square().mean()
+            loss = loss + cfg.latent_coef * latent_loss
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(student.parameters(), cfg.max_grad_norm)
+        opt.step()
+
+        row = {
+            "iteration": it + 1,
+            "env_steps": (it + 1) * n * T,
+            "wall_s": time.perf_counter() - t0,
+            "capture_rate": caught / ended if ended else math.nan,
+            "episodes": ended,
+            "action_loss": action_loss.item(),
+            "latent_loss": latent_loss.item(),
+            "lr": cfg.lr_at(it),
+            "beta": beta,
+        }
+        final = it + 1 == cfg.iterations or (
+            cfg.max_minutes > 0 and row["wall_s"] >= 60 * cfg.max_minutes
+        )
+        if cfg.eval_every and ((it + 1) % cfg.eval_every == 0 or final):
+            row["eval_capture_rate"], row["eval_mean_ttc"] = evaluate_student(
+                student, cfg, cfg.eval_ics
+            )
+        history.append(row)
+        bar.update(1)
+        cap = row.get("eval_capture_rate", row["capture_rate"])
+        bar.set_postfix(capture=f"{cap:.3f}", loss=f"{loss.item():.4f}")
+        done_here += 1
+        if stop_after is not None and done_here >= stop_after and not final:
+            bar.close()
+            return {"student": student, "history": history, "checkpoint": None}
+        if (it + 1) % cfg.checkpoint_every == 0 or final:
+            checkpoints.save(
+                ck_path,
+                "student",
+                cfg.to_dict(),
+                model=student.state_dict(),
+                optimizer=opt.state_dict(),
+                iteration=it + 1,
+                history=history,
+                final=final,
+            )
+            curves.write_csv(history, out / "curves.csv")
+        if final:
+            break
+    bar.close()
+    curves.write_csv(history, out / "curves.csv")
+    curves.plot_curves(
+        {f"student {cfg.mode} vs {cfg.evader}": history},
+        out / "curves.png",
+        ("capture_rate", "eval_capture_rate", "action_loss", "latent_loss", "lr"),
+    )
+    return {"student": student.eval(), "history": history, "checkpoint": ck_path}
+
+
+def main(argv=None) -> int:
+    ap = _Parser(prog="python -m learning.student", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--preset", default="quick")
+    ap.add_argument("--teacher", required=True, help="teacher checkpoint.pt, or 'game'")
+    ap.add_argument("--mode", default="partial")
+    ap.add_argument("--evader", default="")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", type=Path, required=True)
+    ap.add_argument("--device", default="cpu")
+    ap.add_argument("--iterations", type=int)
+    ap.add_argument("--num-envs", type=int)
+    ap.add_argument("--max-minutes", type=float)
+    ap.add_argument("--eval-every", type=int)
+    ap.add_argument("--beta-start", type=float)
+    ap.add_argument("--beta-end", type=float)
+    ap.add_argument("--beta-decay", type=float)
+    ap.add_argument("--threads", type=int, default=1, help="torch CPU threads")
+    ap.add_argument("--no-progress", action="store_true")
+    args = ap.parse_args(argv)
+    over = dict(
+        teacher=args.teacher, mode=args.mode, evader=args.evader, seed=args.seed, device=args.device
+    )
+    for k in (
+        "iterations",
+        "num_envs",
+        "max_minutes",
+        "eval_every",
+        "beta_start",
+        "beta_end",
+        "beta_decay",
+    ):
+        if getattr(args, k) is not None:
+            over[k] = getattr(args, k)
+    try:
+        if args.threads < 1:
+            raise ConfigError(f"--threads {args.threads} must be >= 1")
+        cfg = StudentConfig.from_preset(args.preset, **over)
+    except (ConfigError, TypeError) as e:
+        sys.stderr.write(f"{ap.prog}: error: {e}\n")
+        return 2
+    torch.set_num_threads(args.threads)
+    res = train(cfg, args.out, progress=not args.no_progress)
+    last = res["history"][-1]
+    print(json.dumps({k: last[k] for k in last if isinstance(last[k], (int, float))}))
+    print(f"wrote {res['checkpoint']}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
