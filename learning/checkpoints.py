@@ -14,10 +14,12 @@ from typing import Any
 
 import torch
 
+from evaders.checks import ConfigError
+
 FORMAT = "hjpursuit-checkpoint/1"
 
 
-class CheckpointError(ValueError):
+class CheckpointError(ConfigError):
     """A checkpoint is missing, unreadable or of the wrong kind."""
 
 

@@ -1,0 +1,66 @@
+"""PPO teacher: it learns (beats its own random initial policy) and its pieces are sound."""
+
+import math
+
+import torch
+
+from learning.features import ActionScale
+from learning.networks import ActorCritic, NetConfig
+from learning.ppo import gaussian_log_prob
+from learning.storage import RolloutStorage
+from learning.teacher import TeacherConfig, greedy_eval, train
+
+
+def test_ppo_beats_the_random_initial_policy_vs_the_random_evader(tmp_path):
+    torch.set_num_threads(1)
+    cfg = TeacherConfig.from_preset(
+        "smoke", num_envs=256, iterations=25, checkpoint_every=25, eval_every=0, eval_ics=100
+    )
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(cfg.seed)
+        untrained = ActorCritic(cfg.arch, cfg.future_steps, cfg.net)
+    cap0, _ = greedy_eval(untrained, cfg, 100)
+    res = train(cfg, tmp_path, progress=False)
+    cap1, ttc1 = greedy_eval(res["policy"], cfg, 100)
+    h = res["history"]
+    assert cap1 >= cap0 + 0.3, (cap0, cap1)
+    assert cap1 >= 0.8 and math.isfinite(ttc1)
+    # training episodes (stochastic policy) end in capture far more often by the end
+    rate = lambda rows: sum(r["capture_rate"] for r in rows) / len(rows)  # noqa: E731
+    assert rate(h[-5:]) > rate(h[:5]) + 0.1, (rate(h[:5]), rate(h[-5:]))
+    assert (tmp_path / "curves.csv").stat().st_size > 0
+    assert (tmp_path / "curves.png").stat().st_size > 0
+
+
+def test_gae_on_a_hand_computed_two_step_episode():
+    s = RolloutStorage(2, 1, 4, 4)
+    s.rewards[:, 0] = torch.tensor([1.0, 2.0])
+    s.values[:, 0] = torch.tensor([0.5, 0.25])
+    s.dones[1, 0] = True  # the episode ends with step 1: nothing is bootstrapped past it
+    g, lam = 0.9, 0.8
+    s.compute_returns(torch.tensor([100.0]), g, lam)
+    d1 = 2.0 - 0.25
+    d0 = 1.0 + g * 0.25 - 0.5
+    torch.testing.assert_close(s.returns[:, 0], torch.tensor([d0 + g * lam * d1 + 0.5, d1 + 0.25]))
+
+
+def test_gaussian_log_prob_matches_torch_distributions():
+    mu, log_std = torch.randn(5, 2), torch.randn(2) * 0.3
+    a = torch.randn(5, 2)
+    ref = torch.distributions.Normal(mu, log_std.exp()).log_prob(a).sum(-1)
+    torch.testing.assert_close(gaussian_log_prob(a, mu, log_std.expand_as(mu)), ref)
+
+
+def test_actions_are_clipped_onto_the_pursuer_bounds():
+    cfg = TeacherConfig()
+    scale = ActionScale(cfg.world(0).pursuer)
+    u = scale.to_command(torch.tensor([[-5.0, 5.0], [1.0, -1.0], [0.0, 0.0]]))
+    torch.testing.assert_close(u, torch.tensor([[0.0, 2.0], [3.0, -2.0], [1.5, 0.0]]))
+    torch.testing.assert_close(scale.to_action(u[1:]), torch.tensor([[1.0, -1.0], [0.0, 0.0]]))
+
+
+def test_initial_policy_std_is_half_and_state_independent():
+    for arch in ("reactive", "lookahead", "lookback"):
+        p = ActorCritic(arch, 8, NetConfig(actor_hidden=(16,), critic_hidden=(16,)))
+        torch.testing.assert_close(p.std, torch.full((2,), 0.5))
+        assert p.log_std.shape == (2,)

@@ -1,0 +1,97 @@
+"""The DAgger student keeps its LSTM state over the whole episode and learns from its teacher."""
+
+import torch
+
+from learning import networks
+from learning.networks import Student, StudentNetConfig
+from learning.student import StudentConfig, StudentPursuer, student_obs
+from learning.student import train as train_student
+from learning.teacher import TeacherConfig
+from learning.teacher import train as train_teacher
+
+
+def test_sequence_in_two_chunks_equals_one_sequence_and_starts_zero_the_state():
+    torch.manual_seed(0)
+    s = Student("partial", StudentNetConfig(lstm_hidden=8, latent_hidden=(8,), policy_hidden=(8,)))
+    x = torch.randn(12, 3, s.in_dim)
+    starts = torch.zeros(12, 3, dtype=torch.bool)
+    h0 = s.init_hidden(3)
+    z, a = s.sequence(x, h0, starts)
+    # carry the state from the first 5 steps into the next 7
+    hidden = h0
+    for t in range(5):
+        _, _, hidden = s.step(x[t], hidden, starts[t])
+    z2, a2 = s.sequence(x[5:], hidden, starts[5:])
+    torch.testing.assert_close(z[5:], z2)
+    torch.testing.assert_close(a[5:], a2)
+    # an episode start at step 5 in env 1 equals a fresh state there
+    starts[5, 1] = True
+    z3, _ = s.sequence(x, h0, starts)
+    zf, _ = s.sequence(x[5:, 1:2], s.init_hidden(1), torch.zeros(7, 1, dtype=torch.bool))
+    torch.testing.assert_close(z3[5:, 1:2], zf)
+    assert not torch.allclose(z3[5:, 0], zf[:, 0])
+
+
+def test_training_carries_the_lstm_state_across_rollout_chunks(tmp_path, monkeypatch):
+    torch.set_num_threads(1)
+    train_teacher(TeacherConfig.from_preset("smoke", iterations=2), tmp_path / "t", progress=False)
+    cfg = StudentConfig.from_preset(
+        "smoke",
+        teacher=str(tmp_path / "t" / "checkpoint.pt"),
+        iterations=3,
+        chunk_steps=4,
+        checkpoint_every=10,
+    )
+    seen = []
+    step = networks.Student.step
+
+    def spy(self, inp, hidden, starts=None):
+        if starts is not None and not torch.is_grad_enabled():  # rollout steps only
+            seen.append((hidden[0].abs().sum(-1).squeeze(0).clone(), starts.clone()))
+        return step(self, inp, hidden, starts)
+
+    monkeypatch.setattr(networks.Student, "step", spy)
+    train_student(cfg, tmp_path / "s", progress=False)
+    # first step of chunk 2 and 3: envs still in their episode arrive with a non-zero state
+    for k in (4, 8):
+        norm, starts = seen[k]
+        assert (~starts).any()
+        assert (norm[~starts] > 0).all()
+    assert (seen[0][0] == 0).all()  # and the very first step starts from zero
+
+
+def test_partial_student_pursuer_needs_sensing_and_resets_per_env():
+    s = Student("partial", StudentNetConfig(lstm_hidden=8, latent_hidden=(8,), policy_hidden=(8,)))
+    p = StudentPursuer(s)
+    assert p.needs_sensing
+    cfg = TeacherConfig()
+    world = cfg.world(0, 4)
+    p.bind(world)
+    from learning.env import PursuitEvasionEnv
+    from learning.sensing import SensingConfig
+
+    env = PursuitEvasionEnv(world, "random", sensing=SensingConfig())
+    obs = env.reset()
+    assert student_obs("partial", obs).shape == (4, s.obs_dim)
+    u = p.act(obs)
+    assert u.shape == (4, 2) and (u[:, 0] >= 0).all() and (u[:, 0] <= 3).all()
+    p.reset(torch.tensor([2]))
+    assert (p.hidden[0][:, 2] == 0).all() and (p.hidden[0][:, 0] != 0).any()
+
+
+def test_student_distillation_reduces_the_action_loss(tmp_path):
+    torch.set_num_threads(1)
+    train_teacher(TeacherConfig.from_preset("smoke", iterations=2), tmp_path / "t", progress=False)
+    cfg = StudentConfig.from_preset(
+        "smoke",
+        teacher=str(tmp_path / "t" / "checkpoint.pt"),
+        mode="full",
+        iterations=60,
+        checkpoint_every=60,
+        num_envs=64,
+    )
+    h = train_student(cfg, tmp_path / "s", progress=False)["history"]
+    first = sum(r["action_loss"] + r["latent_loss"] for r in h[:5]) / 5
+    last = sum(r["action_loss"] + r["latent_loss"] for r in h[-5:]) / 5
+    assert last < 0.5 * first, (first, last)
+    assert h[0]["latent_loss"] > 0  # a lookahead teacher supervises z
