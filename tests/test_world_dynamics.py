@@ -94,9 +94,13 @@ def test_rollout_equals_repeated_arc_steps():
         np.testing.assert_allclose(torch.cos(states[:, k, 2]), torch.cos(s[:, 2]), atol=1e-12)
 
 
-def _env(n=256, **kw):
+def _env(n=256, evader="random", evader_params=None, **kw):
     kw.setdefault("dtype", "float64")
-    return PursuitEvasionEnv(WorldConfig(num_envs=n, **kw), "random")
+    return PursuitEvasionEnv(WorldConfig(num_envs=n, **kw), evader, **(evader_params or {}))
+
+
+def _still_evader_env(n, **kw):
+    return _env(n, "straight", {"speed": 0.0}, **kw)
 
 
 def test_env_step_integrates_both_agents_exactly():
@@ -118,7 +122,9 @@ def test_env_step_integrates_both_agents_exactly():
                 xa, ya, tha = analytic_arc(st[:, 0], st[:, 1], st[:, 2], u[:, 0], u[:, 1], 0.2)
                 np.testing.assert_allclose(now[live, 0], xa[live], atol=1e-10)
                 np.testing.assert_allclose(now[live, 1], ya[live], atol=1e-10)
-                np.testing.assert_allclose(np.cos(now[live, 2]), np.cos(tha[live]), atol=1e-10)
+                np.testing.assert_allclose(
+                    np.cos(now[live, 2].numpy()), np.cos(tha[live]), atol=1e-10
+                )
             rel = relative_state(env.pursuer_state, env.evader_state)
             np.testing.assert_allclose(env.rel[live], rel[live], atol=1e-10)
 
@@ -139,11 +145,10 @@ def test_spawn_follows_spec():
 
 
 def test_capture_reward_and_auto_reset():
-    env = _env(4, seed=5)
-    # evader 1 m ahead, standing still in heading terms irrelevant; pursuer drives at it
+    env = _still_evader_env(4, seed=5)
+    # evader 1 m ahead and standing still; pursuer 0 drives at it
     init = torch.tensor([[1.0, 0, 0], [5.0, 0, 0], [0, 3.0, 0], [-4.0, 0, math.pi]])
     env.reset(initial=init)
-    env.evader.ring.zero_()  # the random evader stands still for this test
     obs, reward, done, info = env.step(torch.tensor([[3.0, 0], [0, 0], [0, 0], [0, 0]]))
     # env 0: pursuer moved 0.6 m, distance 0.4 < 0.8: captured
     assert info["captured"].tolist() == [True, False, False, False]
@@ -166,9 +171,8 @@ def test_truncation_at_episode_end():
 
 
 def test_eval_mode_freezes_finished_envs():
-    env = _env(2, auto_reset=False)
+    env = _still_evader_env(2, auto_reset=False)
     env.reset(initial=torch.tensor([[1.0, 0, 0], [5.0, 0, 0]]))
-    env.evader.ring.zero_()
     env.step(torch.tensor([[3.0, 0.0], [0.0, 0.0]]))
     assert env.done.tolist() == [True, False]
     frozen = env.pose[:, :, 0].clone()
@@ -261,8 +265,39 @@ def test_same_seed_same_numbers_and_different_seed_differs():
         (dict(lag_tau=-0.1), r"lag_tau = -0.1 is outside"),
         (dict(future_steps=-1), r"future_steps = -1"),
         (dict(dtype="float16"), r"dtype = 'float16' is not one of"),
+        (dict(device="gpu0"), r"device = 'gpu0' is not a torch device"),
     ],
 )
 def test_bad_world_config_is_rejected_with_a_clear_message(kw, match):
     with pytest.raises(ValueError, match=match):
         WorldConfig(**kw)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device on this machine")
+def test_cuda_runs_and_matches_cpu_for_deterministic_evaders():
+    from learning.evaluate import evaluate
+    from learning.sensing import SensingConfig
+
+    out = {}
+    for device in ("cpu", "cuda"):
+        env = PursuitEvasionEnv(
+            WorldConfig(num_envs=256, device=device, dtype="float64"), "fov-evader"
+        )
+        env.reset(initial=torch.tensor([[4.0, 1.0, 0.2]]).expand(256, 3))
+        for _ in range(30):
+            obs, *_ = env.step(torch.tensor([[3.0, 0.5]], device=device).expand(256, 2))
+        out[device] = (obs.rel.cpu(), obs.future.cpu())
+    torch.testing.assert_close(out["cuda"], out["cpu"], atol=1e-9, rtol=0)
+    # random streams differ between devices; the rest must simply run there
+    for evader in ("random", "dubins", "straight"):
+        env = PursuitEvasionEnv(
+            WorldConfig(num_envs=512, device="cuda", stagger_start=True),
+            evader,
+            sensing=SensingConfig(),
+        )
+        obs = env.reset()
+        for _ in range(120):
+            obs, reward, done, _ = env.step(torch.rand(512, 2, device="cuda"))
+        assert obs.estimate.device.type == "cuda" and torch.isfinite(reward).all()
+    ds = evaluate(["pure-pursuit-kf"], ["dubins"], n_ic=20, world=WorldConfig(device="cuda"))
+    assert ds.sizes["ic"] == 20
