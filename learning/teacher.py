@@ -204,9 +204,9 @@ def load_teacher(path, field: str = "teacher") -> tuple[ActorCritic, TeacherConf
     return policy, cfg
 
 
-def greedy_eval(policy: ActorCritic, cfg: TeacherConfig, n_ics: int, evader: str | None = None):
-    """Capture rate and mean time-to-capture of the greedy policy on the fixed evaluation ICs
-    (seed 0, the protocol of learning.evaluate), true state."""
+def greedy_episodes(policy: ActorCritic, cfg: TeacherConfig, n_ics: int, evader: str = ""):
+    """learning.evaluate.run_episodes of the greedy policy on the fixed evaluation ICs (seed 0,
+    the same world and random streams as learning.evaluate.evaluate), true state."""
     from learning.evaluate import initial_conditions, run_episodes
 
     world = dataclasses.replace(cfg.world(0, n_ics), stagger_start=False)
@@ -216,10 +216,14 @@ def greedy_eval(policy: ActorCritic, cfg: TeacherConfig, n_ics: int, evader: str
     policy.eval()
     out = run_episodes(TeacherPursuer(policy), ev, ics, world, None)
     policy.train(was_training)
-    ttc = out["time_to_capture"]
-    return float(out["captured"].mean()), float(np.nanmean(ttc)) if out[
-        "captured"
-    ].any() else math.nan
+    return out
+
+
+def greedy_eval(policy: ActorCritic, cfg: TeacherConfig, n_ics: int, evader: str = ""):
+    """(capture rate, mean time-to-capture over the captured) of greedy_episodes."""
+    out = greedy_episodes(policy, cfg, n_ics, evader)
+    cap = out["captured"]
+    return float(cap.mean()), float(np.nanmean(out["time_to_capture"])) if cap.any() else math.nan
 
 
 def train(
@@ -229,11 +233,13 @@ def train(
     progress: bool = True,
     resume: bool = True,
     stop_after: int | None = None,
+    probe=None,
 ) -> dict:
     """Train (or resume) and return {'policy', 'history', 'checkpoint'}.
 
     stop_after: return after this many iterations of *this* call without a final checkpoint,
-    as a kill would (for resume tests)."""
+    as a kill would (for resume tests). probe: f(policy) -> dict of numbers added to the row
+    at each evaluation (default: greedy capture rate and mean time-to-capture on the ICs)."""
     out = Path(out)
     dev = torch.device(cfg.device)
     ck_path = out / "checkpoint.pt"
@@ -320,7 +326,12 @@ def train(
             **stats,
         }
         if cfg.eval_every and ((it + 1) % cfg.eval_every == 0 or it + 1 == cfg.iterations):
-            row["eval_capture_rate"], row["eval_mean_ttc"] = greedy_eval(policy, cfg, cfg.eval_ics)
+            if probe is None:
+                row["eval_capture_rate"], row["eval_mean_ttc"] = greedy_eval(
+                    policy, cfg, cfg.eval_ics
+                )
+            else:
+                row.update(probe(policy))
         history.append(row)
         bar.update(1)
         cap = row.get("eval_capture_rate", row["capture_rate"])
