@@ -1,0 +1,309 @@
+"""Latent-intent ablation (SPEC C1, C2): reactive vs lookback vs lookahead against the Dubins
+evader, on true state, over several seeds.
+
+    python -m studies.latent_ablation [--seeds 0,1,2] [--iterations 150] [--num-envs 512]
+        [--student-iterations 300] [--out results/latent_ablation]
+
+- reactive: PPO on the present x_rel; lookback: recurrent PPO on the history of x_rel and past
+  actions; lookahead (the paper's): the DAgger student in "full" mode (history LSTM supervised
+  by z = E*(future) of a PPO lookahead teacher). The lookahead teacher's own curve is shown too;
+  the lookahead wall-clock is teacher + student.
+- Writes curves.png (all runs, against env steps and wall-clock), curves_<run>.csv,
+  heatmaps.png (seed 0, time-to-capture over the 500 ICs), trajectories.png, eval.nc and
+  claims.md (C1, C2 as the paper states them and as measured, mean and 95 % t-interval over
+  seeds, and whether each holds). Runs (checkpoints) go to cache/studies/latent_ablation/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+
+from evaders.checks import ConfigError  # noqa: E402
+from learning import curves  # noqa: E402
+from learning.evaluate import evaluate, summary, write_netcdf  # noqa: E402
+from learning.replay import draw_snapshot, episode  # noqa: E402
+from learning.student import StudentConfig, StudentPursuer  # noqa: E402
+from learning.student import train as train_student  # noqa: E402
+from learning.teacher import TeacherConfig, TeacherPursuer  # noqa: E402
+from learning.teacher import train as train_teacher  # noqa: E402
+from studies.plots import capture_heatmaps  # noqa: E402
+
+EVADER = "dubins"
+T_975 = {1: 12.71, 2: 4.30, 3: 3.18, 4: 2.78, 5: 2.57, 6: 2.45, 7: 2.36, 8: 2.31, 9: 2.26}
+
+
+def interval(xs) -> tuple[float, float, float]:
+    """Mean and 95 % Student-t interval over seeds."""
+    xs = np.asarray([x for x in xs if math.isfinite(x)], float)
+    if xs.size == 0:
+        return math.nan, math.nan, math.nan
+    m = float(xs.mean())
+    if xs.size < 2:
+        return m, math.nan, math.nan
+    h = T_975.get(xs.size - 1, 1.96) * float(xs.std(ddof=1)) / math.sqrt(xs.size)
+    return m, m - h, m + h
+
+
+def fmt(ci, digits=2) -> str:
+    m, lo, hi = ci
+    if not math.isfinite(m):
+        return "n/a"
+    if not math.isfinite(lo):
+        return f"{m:.{digits}f}"
+    return f"{m:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def time_to(rows, key: str, level: float) -> float:
+    """Wall-clock seconds of the first row with rows[key] >= level (inf if never)."""
+    for r in rows:
+        v = r.get(key, math.nan)
+        if math.isfinite(v) and v >= level:
+            return r["wall_s"]
+    return math.inf
+
+
+def final_reward(rows, k: int = 10) -> float:
+    xs = [r["reward"] for r in rows[-k:] if math.isfinite(r["reward"])]
+    return float(np.mean(xs)) if xs else math.nan
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m studies.latent_ablation")
+    ap.add_argument("--seeds", default="0,1,2")
+    ap.add_argument("--preset", default="quick")
+    ap.add_argument("--iterations", type=int, default=150)
+    ap.add_argument("--num-envs", type=int, default=512)
+    ap.add_argument("--student-iterations", type=int, default=300)
+    ap.add_argument("--eval-every", type=int, default=10)
+    ap.add_argument("--probe-ics", type=int, default=200)
+    ap.add_argument("--ics", type=int, default=500)
+    ap.add_argument("--capture-level", type=float, default=0.95)
+    ap.add_argument("--out", type=Path, default=Path("results/latent_ablation"))
+    ap.add_argument("--runs", type=Path, default=Path("cache/studies/latent_ablation"))
+    args = ap.parse_args(argv)
+    try:
+        seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+        if not seeds or min(seeds) < 0:
+            raise ConfigError(f"--seeds {args.seeds!r} must list seeds >= 0")
+        common = dict(
+            evader=EVADER,
+            iterations=args.iterations,
+            num_envs=args.num_envs,
+            eval_every=args.eval_every,
+            eval_ics=args.probe_ics,
+        )
+        TeacherConfig.from_preset(args.preset, **common)
+    except (ConfigError, TypeError, ValueError) as e:
+        sys.stderr.write(f"python -m studies.latent_ablation: error: {e}\n")
+        return 2
+    torch.set_num_threads(1)
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    histories: dict[str, dict[int, list]] = {}
+    pursuers = []
+    for seed in seeds:
+        for arch in ("reactive", "lookback", "lookahead"):
+            cfg = TeacherConfig.from_preset(args.preset, arch=arch, seed=seed, **common)
+            res = train_teacher(cfg, args.runs / f"{arch}-s{seed}")
+            label = arch if arch != "lookahead" else "lookahead-teacher"
+            histories.setdefault(label, {})[seed] = res["history"]
+            curves.write_csv(res["history"], out / f"curves_{label}_s{seed}.csv")
+            policy = res["policy"]
+            pursuers.append((f"{label}-s{seed}", lambda p=policy: TeacherPursuer(p)))
+        scfg = StudentConfig.from_preset(
+            args.preset,
+            teacher=str(args.runs / f"lookahead-s{seed}" / "checkpoint.pt"),
+            mode="full",
+            seed=seed,
+            num_envs=args.num_envs,
+            iterations=args.student_iterations,
+            checkpoint_every=max(1, args.student_iterations // 3),
+            eval_every=max(1, args.student_iterations // 10),
+            eval_ics=args.probe_ics,
+        )
+        sres = train_student(scfg, args.runs / f"student-full-s{seed}")
+        # the lookahead curve: the teacher's PPO, then the student's DAgger after it
+        t_hist = histories["lookahead-teacher"][seed]
+        t_end, s_end = t_hist[-1]["wall_s"], t_hist[-1]["env_steps"]
+        shifted = [
+            {
+                **r,
+                "wall_s": r["wall_s"] + t_end,
+                "env_steps": r["env_steps"] + s_end,
+                "capture_rate": r["capture_rate"],
+            }
+            for r in sres["history"]
+        ]
+        histories.setdefault("lookahead", {})[seed] = shifted
+        curves.write_csv(sres["history"], out / f"curves_lookahead-student_s{seed}.csv")
+        student = sres["student"]
+        pursuers.append((f"lookahead-s{seed}", lambda s=student: StudentPursuer(s)))
+
+    # ---------------------------------------------------------------- evaluation
+    ds = evaluate(pursuers, [EVADER], args.ics, 0, sensing=None, trajectories=True)
+    write_netcdf(
+        ds.drop_vars(
+            [
+                v
+                for v in ds.data_vars
+                if v.endswith("_state") or v in ("pursuer_control", "evader_control", "future")
+            ]
+        ),
+        out / "eval.nc",
+    )
+    s0 = seeds[0]
+    show = [f"{a}-s{s0}" for a in ("reactive", "lookback", "lookahead")]
+    fig = capture_heatmaps(ds.sel(pursuer=show), out / "heatmaps.png")
+    plt.close(fig)
+    _trajectories(ds, show, out / "trajectories.png")
+
+    # ---------------------------------------------------------------- curves
+    runs = {f"{k} s{s}": h for k, by in histories.items() for s, h in by.items()}
+    curves.plot_curves(runs, out / "curves.png", ("reward", "capture_rate", "eval_capture_rate"))
+
+    # ---------------------------------------------------------------- claims
+    ttc = {
+        a: [
+            float(np.nanmean(ds.time_to_capture.sel(pursuer=f"{a}-s{s}", evader=EVADER)))
+            for s in seeds
+        ]
+        for a in ("reactive", "lookback", "lookahead-teacher", "lookahead")
+    }
+    cap = {
+        a: [float(ds.captured.sel(pursuer=f"{a}-s{s}", evader=EVADER).mean()) for s in seeds]
+        for a in ttc
+    }
+    conv = {
+        a: [time_to(histories[a][s], "eval_capture_rate", args.capture_level) for s in seeds]
+        for a in ("reactive", "lookback", "lookahead")
+    }
+    rew = {
+        a: [final_reward(histories[a][s]) for s in seeds]
+        for a in ("reactive", "lookback", "lookahead-teacher")
+    }
+    speedup = [
+        lb / la if math.isfinite(la) and la > 0 else math.nan
+        for lb, la in zip(conv["lookback"], conv["lookahead"], strict=True)
+    ]
+    ratio = [a / r for a, r in zip(ttc["lookahead"], ttc["reactive"], strict=True)]
+    finite = [x for x in speedup if math.isfinite(x)]
+    never_lb = sum(not math.isfinite(x) for x in conv["lookback"])
+    never_la = sum(not math.isfinite(x) for x in conv["lookahead"])
+    c1_speed = interval(finite)
+    if never_la == len(seeds):
+        c1_speed_holds = "no (lookahead never reached the level)"
+    elif never_lb == len(seeds):
+        c1_speed_holds = "yes (lookback never reached the level)"
+    elif c1_speed[0] >= 10:
+        c1_speed_holds = "yes"
+    elif c1_speed[0] > 1:
+        c1_speed_holds = "partly: faster, not 10x"
+    else:
+        c1_speed_holds = "no"
+    c1_holds_reward = np.mean(rew["lookahead-teacher"]) > np.mean(rew["lookback"])
+    c2 = interval(ratio)
+    lines = [
+        "# Latent-intent ablation vs the Dubins evader (true state)",
+        "",
+        f"Seeds {seeds}; PPO {args.iterations} iterations x {args.num_envs} envs x 10 steps "
+        f"(preset {args.preset} networks); lookahead = full-mode DAgger student "
+        f"({args.student_iterations} iterations) of a PPO lookahead teacher. Evaluation: "
+        f"{args.ics} ICs (seed 0). Intervals: mean [95 % t-interval] over seeds. Wall-clock on "
+        "a shared 2-core CPU.",
+        "",
+        "| arch | capture rate | mean time-to-capture [s] | final train reward | "
+        f"time to {args.capture_level:.0%} probe capture [s] |",
+        "|---|---|---|---|---|",
+    ]
+    for a in ("reactive", "lookback", "lookahead-teacher", "lookahead"):
+        conv_a = conv.get(a)
+        conv_txt = (
+            "n/a"
+            if conv_a is None
+            else (
+                fmt(interval(conv_a), 0)
+                + (
+                    f" ({sum(not math.isfinite(x) for x in conv_a)} never)"
+                    if not all(map(math.isfinite, conv_a))
+                    else ""
+                )
+            )
+        )
+        lines.append(
+            f"| {a} | {fmt(interval(cap[a]), 3)} | {fmt(interval(ttc[a]))} | "
+            f"{fmt(interval(rew[a]), 1) if a in rew else 'n/a'} | {conv_txt} |"
+        )
+    lines += [
+        "",
+        "| claim | paper | measured | holds |",
+        "|---|---|---|---|",
+        "| C1 speed | lookahead converges ~10x faster than lookback (wall-clock) | "
+        f"lookback / lookahead time to {args.capture_level:.0%} probe capture: {fmt(c1_speed)}"
+        f"{f' (lookback never reached it in {never_lb} seeds)' if never_lb else ''} | "
+        f"{c1_speed_holds} |",
+        f"| C1 reward | lookahead converges to a higher reward than lookback | final reward "
+        f"lookahead teacher {fmt(interval(rew['lookahead-teacher']), 1)} vs lookback "
+        f"{fmt(interval(rew['lookback']), 1)} | {'yes' if c1_holds_reward else 'no'} |",
+        f"| C2 | future supervision quarters the capture time vs reactive (ratio ~0.25) | "
+        f"lookahead / reactive mean time-to-capture: {fmt(c2)} | "
+        f"{'yes' if c2[0] <= 0.3 else ('partly: shorter, not quartered' if c2[0] < 1 else 'no')} |",
+        "",
+        summary(ds),
+    ]
+    text = "\n".join(lines) + "\n"
+    (out / "claims.md").write_text(text)
+    (out / "claims.json").write_text(
+        json.dumps(
+            {
+                "seeds": seeds,
+                "ttc": ttc,
+                "capture": cap,
+                "time_to_capture_level_s": conv,
+                "final_reward": rew,
+                "c1_speedup": speedup,
+                "c2_ratio": ratio,
+            },
+            indent=2,
+        )
+        + "\n"
+    )
+    print(text)
+    return 0
+
+
+def _trajectories(ds, pursuers, path):
+    """One example episode per architecture on the same IC (the first the reactive policy
+    needs longest for, among those all capture)."""
+    t = ds.time_to_capture.sel(evader=EVADER, pursuer=pursuers).values
+    ok = np.isfinite(t).all(0)
+    ic = int(np.argmax(np.where(ok, t[0], -1))) if ok.any() else 0
+    fig, axes = plt.subplots(
+        1, len(pursuers), figsize=(5 * len(pursuers), 4.6), constrained_layout=True
+    )
+    for ax, p in zip(np.atleast_1d(axes), pursuers, strict=True):
+        ep = episode(ds, p, EVADER, ic)
+        ax.plot(ep["p"][:, 0], ep["p"][:, 1], color="tab:blue", label="pursuer")
+        ax.plot(ep["e"][:, 0], ep["e"][:, 1], color="tab:red", label="evader")
+        draw_snapshot(ax, ep, ep["last"])
+        ttc = ep["ttc"]
+        ax.set_title(f"{p}: IC {ic}, t = {ttc:.1f} s" if math.isfinite(ttc) else f"{p}: IC {ic}")
+        ax.set_aspect("equal")
+        ax.grid(alpha=0.3)
+    np.atleast_1d(axes)[0].legend(fontsize=8)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
