@@ -1,7 +1,7 @@
 """Latent-intent ablation (SPEC C1, C2): reactive vs lookback vs lookahead against the Dubins
 evader, on true state, over several seeds.
 
-    python -m studies.latent_ablation [--seeds 0,1,2] [--iterations 150] [--num-envs 512]
+    python -m studies.latent_ablation [--seeds 0,1,2] [--iterations 200] [--num-envs 512]
         [--student-iterations 300] [--out results/latent_ablation]
 
 - reactive: PPO on the present x_rel; lookback: recurrent PPO on the history of x_rel and past
@@ -82,7 +82,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m studies.latent_ablation")
     ap.add_argument("--seeds", default="0,1,2")
     ap.add_argument("--preset", default="quick")
-    ap.add_argument("--iterations", type=int, default=150)
+    ap.add_argument("--iterations", type=int, default=200)
     ap.add_argument("--num-envs", type=int, default=512)
     ap.add_argument("--student-iterations", type=int, default=300)
     ap.add_argument("--eval-every", type=int, default=10)
@@ -173,9 +173,11 @@ def main(argv=None) -> int:
     curves.plot_curves(runs, out / "curves.png", ("reward", "capture_rate", "eval_capture_rate"))
 
     # ---------------------------------------------------------------- claims
+    # uncaptured ICs count as the horizon, so a policy cannot look fast by failing the hard ones
+    horizon = float(ds.attrs["horizon_s"])
     ttc = {
         a: [
-            float(np.nanmean(ds.time_to_capture.sel(pursuer=f"{a}-s{s}", evader=EVADER)))
+            float(ds.time_to_capture.sel(pursuer=f"{a}-s{s}", evader=EVADER).fillna(horizon).mean())
             for s in seeds
         ]
         for a in ("reactive", "lookback", "lookahead-teacher", "lookahead")
@@ -222,7 +224,7 @@ def main(argv=None) -> int:
         f"{args.ics} ICs (seed 0). Intervals: mean [95 % t-interval] over seeds. Wall-clock on "
         "a shared 2-core CPU.",
         "",
-        "| arch | capture rate | mean time-to-capture [s] | final train reward | "
+        "| arch | capture rate | mean time-to-capture [s] (uncaptured = 20 s) | final reward | "
         f"time to {args.capture_level:.0%} probe capture [s] |",
         "|---|---|---|---|---|",
     ]
