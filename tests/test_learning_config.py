@@ -83,3 +83,23 @@ def test_student_cli_exits_2_on_a_missing_teacher(tmp_path, capsys):
     assert rc == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "StudentConfig.teacher" in err
+
+
+def test_presets_have_the_documented_sizes():
+    paper = TeacherConfig.from_preset("paper")
+    assert paper.num_envs == 4096 and paper.iterations == 4001
+    assert paper.net.actor_hidden == (512, 256, 128) == paper.net.encoder_hidden
+    quick = TeacherConfig.from_preset("quick")
+    assert quick.net.actor_hidden == (128, 128) and quick.num_envs == 1024
+    assert (quick.ppo.clip, quick.ppo.gamma, quick.ppo.lam, quick.ppo.lr) == (0.2, 0.99, 0.95, 1e-3)
+    assert (quick.ppo.epochs, quick.ppo.minibatches, quick.ppo.steps_per_env) == (5, 4, 10)
+    # the game teacher needs no checkpoint and distils against the game evader
+    game = StudentConfig.from_preset("paper", teacher="game")
+    assert game.evader == "game" and game.num_envs == 8000 and game.lr == 5e-3
+
+
+def test_cuda_is_refused_clearly_without_a_gpu():
+    if torch.cuda.is_available():
+        pytest.skip("a GPU is present")
+    with pytest.raises(ConfigError, match="TeacherConfig.device"):
+        TeacherConfig.from_preset("smoke", device="cuda")
