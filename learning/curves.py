@@ -53,9 +53,15 @@ def plot_curves(
         steps = [r["env_steps"] for r in rows]
         minutes = [r["wall_s"] / 60 for r in rows]
         for i, m in enumerate(metrics):
-            ys = [r.get(m, math.nan) for r in rows]
-            axes[i, 0].plot(steps, ys, label=label, lw=1.2)
-            axes[i, 1].plot(minutes, ys, label=label, lw=1.2)
+            # probes are logged every few iterations: join the points that exist
+            pts = [
+                (s, w, r[m]) for s, w, r in zip(steps, minutes, rows, strict=True)
+                if math.isfinite(r.get(m, math.nan))
+            ]  # fmt: skip
+            if pts:
+                s, w, ys = zip(*pts, strict=True)
+                axes[i, 0].plot(s, ys, label=label, lw=1.2)
+                axes[i, 1].plot(w, ys, label=label, lw=1.2)
             axes[i, 0].set_ylabel(m)
     axes[-1, 0].set_xlabel("env steps")
     axes[-1, 1].set_xlabel("wall-clock [min]")

@@ -306,6 +306,7 @@ def train(
             hidden = student.init_hidden(n, dev)
             prev = torch.zeros(n, 2, device=dev)
             starts = torch.ones(n, dtype=torch.bool, device=dev)
+            whole = torch.zeros(n, dtype=torch.bool, device=dev)  # see learning.teacher
         for g in opt.param_groups:
             g["lr"] = cfg.lr_at(it)
         beta = cfg.beta(it)
@@ -330,9 +331,11 @@ def train(
                 obs, _, done, info = env.step(scale.to_command(a).to(env.dtype))
                 done = done.clone()
                 if done.any():
-                    ended += int(done.sum())
-                    caught += int(info["captured"].sum())
+                    counted = done & whole
+                    ended += int(counted.sum())
+                    caught += int((info["captured"] & counted).sum())
                     labels.pursuer.reset(done)
+                    whole |= done
                 prev = a * (~done).unsqueeze(-1)
                 starts = done
 

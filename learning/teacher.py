@@ -286,6 +286,9 @@ def train(
             prev = torch.zeros(n, 2, device=dev)
             starts = torch.ones(n, dtype=torch.bool, device=dev)
             ep_ret = torch.zeros(n, device=dev)
+            # the first episode of each env after a segment's reset runs on a staggered clock
+            # (cut short); only episodes begun by an ordinary reset enter the statistics
+            whole = torch.zeros(n, dtype=torch.bool, device=dev)
 
         storage.clear()
         storage.hidden0 = None if hidden is None else tuple(h.clone() for h in hidden)
@@ -306,10 +309,12 @@ def train(
                 storage.add(ao, co, starts, a, mu, logp, value, r * cfg.reward_scale, done)
                 ep_ret += r
                 if done.any():
-                    ended += int(done.sum())
-                    caught += int(info["captured"].sum())
-                    returns.append(ep_ret[done].clone())
+                    counted = done & whole
+                    ended += int(counted.sum())
+                    caught += int((info["captured"] & counted).sum())
+                    returns.append(ep_ret[counted].clone())
                     ep_ret[done] = 0.0
+                    whole |= done
                 prev = a.clamp(-1.0, 1.0) * (~done).unsqueeze(-1)
                 starts = done
             last_value = policy.value(build.critic(obs).float())
@@ -320,7 +325,7 @@ def train(
             "iteration": it + 1,
             "env_steps": (it + 1) * n * T,
             "wall_s": time.perf_counter() - t0,
-            "reward": float(torch.cat(returns).mean()) if returns else math.nan,
+            "reward": float(torch.cat(returns).mean()) if ended else math.nan,
             "capture_rate": caught / ended if ended else math.nan,
             "episodes": ended,
             **stats,

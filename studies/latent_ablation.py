@@ -188,7 +188,7 @@ def main(argv=None) -> int:
     }
     conv = {
         a: [time_to(histories[a][s], "eval_capture_rate", args.capture_level) for s in seeds]
-        for a in ("reactive", "lookback", "lookahead")
+        for a in ("reactive", "lookback", "lookahead-teacher", "lookahead")
     }
     rew = {
         a: [final_reward(histories[a][s]) for s in seeds]
@@ -213,6 +213,8 @@ def main(argv=None) -> int:
         c1_speed_holds = "partly: faster, not 10x"
     else:
         c1_speed_holds = "no"
+    pairs = zip(conv["lookback"], conv["lookahead-teacher"], strict=True)
+    teacher_speed = interval([b / a for b, a in pairs if math.isfinite(a + b) and a > 0])
     c1_holds_reward = np.mean(rew["lookahead-teacher"]) > np.mean(rew["lookback"])
     c2 = interval(ratio)
     lines = [
@@ -254,6 +256,9 @@ def main(argv=None) -> int:
         f"lookback / lookahead time to {args.capture_level:.0%} probe capture: {fmt(c1_speed)}"
         f"{f' (lookback never reached it in {never_lb} seeds)' if never_lb else ''} | "
         f"{c1_speed_holds} |",
+        "| C1 speed, teacher alone | (not a paper claim: the lookahead PPO teacher without the "
+        "student's DAgger time) | lookback / lookahead-teacher time: "
+        f"{fmt(teacher_speed)} | - |",
         f"| C1 reward | lookahead converges to a higher reward than lookback | final reward "
         f"lookahead teacher {fmt(interval(rew['lookahead-teacher']), 1)} vs lookback "
         f"{fmt(interval(rew['lookback']), 1)} | {'yes' if c1_holds_reward else 'no'} |",

@@ -2,6 +2,7 @@
 
 import math
 
+import numpy as np
 import torch
 
 from learning.features import ActionScale
@@ -25,9 +26,9 @@ def test_ppo_beats_the_random_initial_policy_vs_the_random_evader(tmp_path):
     h = res["history"]
     assert cap1 >= cap0 + 0.3, (cap0, cap1)
     assert cap1 >= 0.8 and math.isfinite(ttc1)
-    # training episodes (stochastic policy) end in capture far more often by the end
-    rate = lambda rows: sum(r["capture_rate"] for r in rows) / len(rows)  # noqa: E731
-    assert rate(h[-5:]) > rate(h[:5]) + 0.1, (rate(h[:5]), rate(h[-5:]))
+    # the critic learns too
+    vloss = lambda rows: np.mean([r["value_loss"] for r in rows])  # noqa: E731
+    assert vloss(h[-5:]) < 0.5 * vloss(h[:5]), (vloss(h[:5]), vloss(h[-5:]))
     assert (tmp_path / "curves.csv").stat().st_size > 0
     assert (tmp_path / "curves.png").stat().st_size > 0
 

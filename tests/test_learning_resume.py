@@ -1,6 +1,7 @@
 """A killed run resumes from its last checkpoint and ends exactly where an uninterrupted run of
 the same seed ends; checkpoints load without unpickling code."""
 
+import numpy as np
 import pytest
 import torch
 
@@ -28,9 +29,10 @@ def test_teacher_resume_equals_uninterrupted(tmp_path, arch):
     resumed = train_teacher(cfg, tmp_path / "cut", progress=False)
     assert _same(full["policy"].state_dict(), resumed["policy"].state_dict())
     keys = ("reward", "capture_rate", "value_loss", "lr")
-    assert [[r[k] for k in keys] for r in full["history"]] == [
-        [r[k] for k in keys] for r in resumed["history"]
-    ]
+    np.testing.assert_array_equal(  # nan where no episode ended: equal as nan
+        [[r[k] for k in keys] for r in full["history"]],
+        [[r[k] for k in keys] for r in resumed["history"]],
+    )
     assert not list((tmp_path / "cut").glob("*.tmp"))
 
 
@@ -71,3 +73,37 @@ def test_checkpoint_is_weights_only_and_refuses_foreign_files(tmp_path):
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
     with pytest.raises(checkpoints.CheckpointError, match="not a readable checkpoint"):
         checkpoints.load(tmp_path / "junk.pt")
+
+
+def test_sigkilled_cli_run_resumes_to_the_uninterrupted_result(tmp_path):
+    """A real kill (SIGKILL at an arbitrary moment after the first checkpoint), then the same
+    command again: the final weights equal those of a run that was never interrupted."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = {**os.environ, "PYTHONPATH": root}
+
+    def cmd(out):
+        return [
+            sys.executable, "-m", "learning.teacher", "--preset", "smoke", "--iterations", "30",
+            "--out", str(out), "--no-progress",
+        ]  # fmt: skip
+
+    subprocess.run(cmd(tmp_path / "full"), check=True, env=env, capture_output=True, cwd=root)
+    proc = subprocess.Popen(cmd(tmp_path / "cut"), env=env, cwd=root, stdout=subprocess.DEVNULL)
+    ck = tmp_path / "cut" / "checkpoint.pt"
+    deadline = time.monotonic() + 60
+    while not ck.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    killed_at = checkpoints.load(ck, "teacher")["iteration"]
+    subprocess.run(cmd(tmp_path / "cut"), check=True, env=env, capture_output=True, cwd=root)
+    a = checkpoints.load(tmp_path / "full" / "checkpoint.pt", "teacher")
+    b = checkpoints.load(ck, "teacher")
+    assert b["final"] and b["iteration"] == 30
+    assert _same(a["model"], b["model"]), f"differs after a kill at iteration {killed_at}"

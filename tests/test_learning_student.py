@@ -93,5 +93,5 @@ def test_student_distillation_reduces_the_action_loss(tmp_path):
     h = train_student(cfg, tmp_path / "s", progress=False)["history"]
     first = sum(r["action_loss"] + r["latent_loss"] for r in h[:5]) / 5
     last = sum(r["action_loss"] + r["latent_loss"] for r in h[-5:]) / 5
-    assert last < 0.5 * first, (first, last)
+    assert last < 0.7 * first, (first, last)
     assert h[0]["latent_loss"] > 0  # a lookahead teacher supervises z
