@@ -65,7 +65,9 @@ def plot_curves(
             axes[i, 0].set_ylabel(m)
     axes[-1, 0].set_xlabel("env steps")
     axes[-1, 1].set_xlabel("wall-clock [min]")
-    axes[0, 1].legend(fontsize=8)
+    labelled = [ax for ax in axes[:, 1] if ax.get_legend_handles_labels()[0]]
+    if labelled:
+        labelled[0].legend(fontsize=8)
     for ax in axes.flat:
         ax.grid(alpha=0.3)
     path = Path(path)
