@@ -163,10 +163,16 @@ def cmd_verify(args):
     return 1 if bad else 0
 
 
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line and exit 2, without the usage dump
+        sys.stderr.write(f"hjreach: error: {message}\n")
+        raise SystemExit(2)
+
+
 def parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m hjreach", description=__doc__)
+    p = _Parser(prog="python -m hjreach", description=__doc__)
     p.add_argument("--cache-dir", default=None, help="default: $HJREACH_CACHE or ./cache/hjreach")
-    sub = p.add_subparsers(dest="command", required=True)
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     s = sub.add_parser("solve", help="solve a game (or find it in the cache)")
     s.add_argument("--system", default="relative_unicycle", choices=sorted(SYSTEMS))
     s.add_argument("--param", action="append", default=[], help="NAME=VALUE, repeatable")
