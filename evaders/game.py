@@ -142,20 +142,6 @@ def game_policy(
     return policy, key
 
 
-def game_solution(
-    pursuer: UnicycleLimits,
-    evader: UnicycleLimits,
-    capture_radius: float,
-    horizon_s: float,
-    config: GameSolveConfig | None = None,
-    progress: bool = True,
-):
-    """The solved value tube (xarray Dataset) behind game_policy."""
-    return _solved(
-        pursuer, evader, capture_radius, horizon_s, config or GameSolveConfig(), progress
-    )[2]
-
-
 def in_grid(rel: Tensor, extent: float) -> Tensor:
     return (rel[:, 0].abs() <= extent) & (rel[:, 1].abs() <= extent)
 

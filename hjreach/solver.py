@@ -107,7 +107,10 @@ def make_rate(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
     x = grid.broadcast_axes()
     h = grid.spacings
     k = scheme.width
-    global_alpha = global_partial_bounds(game, x)
+    if settings.dissipation == "global":
+        # The global bound does not depend on the values: alpha and the CFL speed are fixed.
+        global_alpha = global_partial_bounds(game, x)
+        global_speed = jnp.max(jnp.broadcast_to(_speed(global_alpha, h), grid.shape))
 
     def derivatives(values, axis):
         return scheme.derivatives(Differences(grid.padded_differences(values, axis, k), axis, k))
@@ -140,10 +143,16 @@ def make_rate(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
             ham = ham + a * (r - l) / 2
         if settings.mode == "tube":
             ham = jnp.minimum(ham, 0.0)
-        speed = sum(a / hi_ for a, hi_ in zip(alpha, h, strict=True))
-        return ham, jnp.max(jnp.broadcast_to(speed, values.shape))
+        if settings.dissipation == "global":
+            return ham, global_speed
+        return ham, jnp.max(jnp.broadcast_to(_speed(alpha, h), values.shape))
 
     return rate
+
+
+def _speed(alpha, spacings):
+    """sum_i alpha_i / h_i, the rate the CFL condition bounds."""
+    return sum(a / h for a, h in zip(alpha, spacings, strict=True))
 
 
 # Wider vectors pay off on AVX-512 machines; XLA ignores the hint where the ISA lacks them.
