@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import ast
 import json
 import math
 import sys
@@ -16,9 +17,36 @@ from hjreach.grid import Grid
 from hjreach.shapes import Cylinder
 from hjreach.solver import ACCURACIES, DISSIPATIONS, MODES, SolverSettings, time_to_reach
 
+_OPS = {
+    ast.Add: float.__add__,
+    ast.Sub: float.__sub__,
+    ast.Mult: float.__mul__,
+    ast.Div: float.__truediv__,
+}
+
+
+def _number(node) -> float:
+    """A number, pi, or +-*/ of those: enough for bounds like -pi or pi/2, and nothing else."""
+    if isinstance(node, ast.Constant) and isinstance(node.value, int | float):
+        return float(node.value)
+    if isinstance(node, ast.Name) and node.id == "pi":
+        return math.pi
+    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub | ast.UAdd):
+        value = _number(node.operand)
+        return -value if isinstance(node.op, ast.USub) else value
+    if isinstance(node, ast.BinOp) and type(node.op) in _OPS:
+        return _OPS[type(node.op)](_number(node.left), _number(node.right))
+    raise ValueError("not a number")
+
 
 def _floats(text: str) -> tuple[float, ...]:
-    return tuple(float(eval(t, {"pi": math.pi, "__builtins__": {}})) for t in text.split(","))
+    out = []
+    for item in text.split(","):
+        try:
+            out.append(_number(ast.parse(item.strip(), mode="eval").body))
+        except (SyntaxError, ValueError, ZeroDivisionError):
+            raise ValueError(f"{item.strip()!r} is not a number (numbers, pi, + - * /)") from None
+    return tuple(out)
 
 
 def _ints(text: str) -> tuple[int, ...]:
@@ -206,7 +234,7 @@ def main(argv=None) -> int:
     args = parser().parse_args(argv)
     try:
         return args.run(args) or 0
-    except (ValueError, store.CacheError, SyntaxError, NameError, TypeError) as exc:
+    except (ValueError, store.CacheError) as exc:
         print(f"hjreach: error: {exc}", file=sys.stderr)
         return 2
 
