@@ -25,6 +25,7 @@ import xarray as xr
 
 import evaders as evaders_pkg
 from learning import pursuers as pursuers_pkg
+from learning.cli import OneLineParser
 from learning.env import PursuitEvasionEnv, WorldConfig, spawn
 from learning.sensing import SensingConfig
 
@@ -361,12 +362,6 @@ def summary(ds: xr.Dataset) -> str:
     return "\n".join(lines)
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):  # one line, exit 2, no usage dump
-        sys.stderr.write(f"{self.prog}: error: {message}\n")
-        raise SystemExit(2)
-
-
 def _names(text: str) -> list[str]:
     names = [t.strip() for t in text.split(",") if t.strip()]
     if not names:
@@ -386,7 +381,7 @@ def _param(text: str):
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    ap = _Parser(prog="python -m learning.evaluate", description=__doc__.split("\n\n")[0])
+    ap = OneLineParser(prog="python -m learning.evaluate", description=__doc__.split("\n\n")[0])
     ap.add_argument("--pursuers", type=_names, default=["pure-pursuit"])
     ap.add_argument("--evaders", type=_names, default=["random"])
     ap.add_argument("--ics", type=int, default=500, help="number of initial conditions")

@@ -23,7 +23,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Ellipse, Wedge  # noqa: E402
 
-from learning.evaluate import _param, _Parser, evaluate  # noqa: E402
+from learning.cli import OneLineParser  # noqa: E402
+from learning.evaluate import _param, evaluate  # noqa: E402
 
 PURSUER_C, EVADER_C, ESTIMATE_C, FUTURE_C = "tab:blue", "tab:red", "tab:purple", "tab:orange"
 
@@ -225,7 +226,7 @@ def draw_gif(ep, path, fps=10, dpi=90):
 
 
 def main(argv=None) -> int:
-    ap = _Parser(prog="python -m learning.replay", description=__doc__.split("\n\n")[0])
+    ap = OneLineParser(prog="python -m learning.replay", description=__doc__.split("\n\n")[0])
     ap.add_argument("--pursuer", required=True)
     ap.add_argument("--evader", required=True)
     ap.add_argument("--ic", type=int, required=True, help="initial-condition index")

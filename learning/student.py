@@ -33,6 +33,7 @@ import evaders as evaders_pkg
 from evaders.checks import ConfigError, check_choice, check_int, check_number
 from learning import checkpoints, curves, presets
 from learning import pursuers as pursuers_pkg
+from learning.cli import RUN_OVERRIDES, OneLineParser, add_run_arguments, overrides
 from learning.env import PursuitEvasionEnv, WorldConfig
 from learning.features import ActionScale, rel_features, var_features
 from learning.networks import Student, StudentNetConfig
@@ -40,7 +41,6 @@ from learning.pursuers import Pursuer
 from learning.sensing import DetectorConfig, SensingConfig
 from learning.teacher import (
     TeacherPursuer,
-    _Parser,
     check_evader,
     load_teacher,
     segment_seed,
@@ -402,38 +402,20 @@ def train(
 
 
 def main(argv=None) -> int:
-    ap = _Parser(prog="python -m learning.student", description=__doc__.split("\n\n")[0])
+    ap = OneLineParser(prog="python -m learning.student", description=__doc__.split("\n\n")[0])
     ap.add_argument("--preset", default="quick")
     ap.add_argument("--teacher", required=True, help="teacher checkpoint.pt, or 'game'")
     ap.add_argument("--mode", default="partial")
     ap.add_argument("--evader", default="")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--device", default="cpu")
-    ap.add_argument("--iterations", type=int)
-    ap.add_argument("--num-envs", type=int)
-    ap.add_argument("--max-minutes", type=float)
-    ap.add_argument("--eval-every", type=int)
+    add_run_arguments(ap)
     ap.add_argument("--beta-start", type=float)
     ap.add_argument("--beta-end", type=float)
     ap.add_argument("--beta-decay", type=float)
-    ap.add_argument("--threads", type=int, default=1, help="torch CPU threads")
-    ap.add_argument("--no-progress", action="store_true")
     args = ap.parse_args(argv)
     over = dict(
         teacher=args.teacher, mode=args.mode, evader=args.evader, seed=args.seed, device=args.device
     )
-    for k in (
-        "iterations",
-        "num_envs",
-        "max_minutes",
-        "eval_every",
-        "beta_start",
-        "beta_end",
-        "beta_decay",
-    ):
-        if getattr(args, k) is not None:
-            over[k] = getattr(args, k)
+    over.update(overrides(args, RUN_OVERRIDES + ("beta_start", "beta_end", "beta_decay")))
     try:
         if args.threads < 1:
             raise ConfigError(f"--threads {args.threads} must be >= 1")

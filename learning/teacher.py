@@ -15,7 +15,6 @@ boundary with exactly the state an uninterrupted run has there, and ends with th
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
 import math
@@ -31,6 +30,7 @@ from torch import Tensor
 import evaders as evaders_pkg
 from evaders.checks import ConfigError, check_choice, check_int, check_number
 from learning import checkpoints, curves, presets
+from learning.cli import OneLineParser, add_run_arguments, overrides
 from learning.env import PursuitEvasionEnv, WorldConfig
 from learning.features import ActionScale, future_features, rel_features
 from learning.networks import ARCHS, ActorCritic, NetConfig
@@ -385,31 +385,15 @@ def _save(path, cfg, policy, algo, iteration, history, final):
     )
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message):
-        sys.stderr.write(f"{self.prog}: error: {message}\n")
-        raise SystemExit(2)
-
-
 def main(argv=None) -> int:
-    ap = _Parser(prog="python -m learning.teacher", description=__doc__.split("\n\n")[0])
+    ap = OneLineParser(prog="python -m learning.teacher", description=__doc__.split("\n\n")[0])
     ap.add_argument("--preset", default="quick")
     ap.add_argument("--evader", default="random")
     ap.add_argument("--arch", default="lookahead")
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", type=Path, required=True)
-    ap.add_argument("--device", default="cpu")
-    ap.add_argument("--iterations", type=int)
-    ap.add_argument("--num-envs", type=int)
-    ap.add_argument("--max-minutes", type=float)
-    ap.add_argument("--eval-every", type=int)
-    ap.add_argument("--threads", type=int, default=1, help="torch CPU threads")
-    ap.add_argument("--no-progress", action="store_true")
+    add_run_arguments(ap)
     args = ap.parse_args(argv)
     over = dict(evader=args.evader, arch=args.arch, seed=args.seed, device=args.device)
-    for k in ("iterations", "num_envs", "max_minutes", "eval_every"):
-        if getattr(args, k) is not None:
-            over[k] = getattr(args, k)
+    over.update(overrides(args))
     try:
         if args.threads < 1:
             raise ConfigError(f"--threads {args.threads} must be >= 1")
