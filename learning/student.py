@@ -73,6 +73,7 @@ class StudentConfig:
     max_minutes: float = 0.0
     device: str = "cpu"
     evader_params: dict = field(default_factory=dict)
+    teacher_params: dict = field(default_factory=dict)  # the game teacher's solve parameters
     net: StudentNetConfig = field(default_factory=StudentNetConfig)
 
     def __post_init__(self) -> None:
@@ -181,7 +182,7 @@ class TeacherLabels:
 
     def __init__(self, cfg: StudentConfig):
         if cfg.teacher == GAME_TEACHER:
-            self.pursuer = pursuers_pkg.make("game", progress=False)
+            self.pursuer = pursuers_pkg.make("game", progress=False, **cfg.teacher_params)
         else:
             policy, _ = load_teacher(cfg.teacher)
             self.pursuer = TeacherPursuer(policy.to(cfg.device))

@@ -1,0 +1,42 @@
+"""Assemble the eval.nc files of evaluation stages into one Dataset with dims
+(seed, pursuer, evader, ic); untrained pursuers (evaluated once) are repeated over the seeds,
+and the oracles' per-IC times are added as variables."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import xarray as xr
+
+from studies.stages import EVAL_FILE
+
+VARS = ("captured", "time_to_capture", "min_distance")
+
+
+def load(record: Mapping) -> xr.Dataset:
+    with xr.open_dataset(Path(record["folder"]) / EVAL_FILE, engine="h5netcdf") as ds:
+        return ds.load()
+
+
+def gather(
+    records: Mapping[str, Mapping],
+    per_seed: Mapping[int, Sequence[str]],
+    shared: Sequence[str] = (),
+    oracles: str | None = None,
+) -> xr.Dataset:
+    """per_seed: {seed: evaluation stage names}; shared: stages of untrained pursuers."""
+    common = [load(records[n])[list(VARS)] for n in shared]
+    by_seed = []
+    for seed, names in per_seed.items():
+        parts = [load(records[n])[list(VARS)] for n in names] + common
+        by_seed.append(xr.concat(parts, "pursuer", join="outer").expand_dims(seed=[seed]))
+    first = load(records[(list(per_seed.values())[0] or shared)[0]])
+    ds = xr.concat(by_seed, "seed", join="outer")
+    ds.attrs.update(first.attrs)
+    if oracles is not None:
+        o = load(records[oracles])
+        ds["hji_time"] = o.hji_time
+        ds["hji_in_grid"] = o.hji_in_grid
+        ds["clairvoyant_time"] = o.clairvoyant_time
+    return ds

@@ -1,0 +1,159 @@
+"""Distillation (paper claims C3, C4): each teacher against its own evader, with full
+observation (the teacher: true state and, for the PPO teachers, the privileged future; the game
+teacher is the HJI pursuer) and after distillation into the partial-observation student (FOV
+camera + Kalman filter).
+
+    python -m studies.distillation [--preset default|smoke|paper] [--jobs N] [--scheduler ADDR]
+        [--seeds 0,1,2] [--out results/distillation] [--cache cache/studies]
+
+Shares the pipeline (and so its cache) with studies.train_vs_test_matrix. Writes eval.nc,
+heatmaps.png (two rows as the paper's figure: full above, partial below; seed 0),
+summary.md / summary.csv, claims.md (C3, C4) and command.txt to --out.
+"""
+
+from __future__ import annotations
+
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import xarray as xr  # noqa: E402
+
+from evaders.checks import ConfigError  # noqa: E402
+from learning.cli import OneLineParser  # noqa: E402
+from learning.evaluate import write_netcdf  # noqa: E402
+from studies import collect, pipeline, tables  # noqa: E402
+from studies.plan import TRAIN_EVADERS, Plan, student_label, teacher_label  # noqa: E402
+from studies.plots import capture_heatmaps  # noqa: E402
+from studies.train_vs_test_matrix import (  # noqa: E402
+    add_pipeline_arguments,
+    resolve_preset,
+    run_pipeline,
+)
+
+PROG = "python -m studies.distillation"
+
+
+def full_label(evader: str) -> str:
+    return "game" if evader == "game" else teacher_label(evader)
+
+
+def own_evader_view(ds: xr.Dataset) -> xr.Dataset:
+    """dims (seed, observation = full | partial, evader, ic): every teacher and its student
+    against the evader it was trained on."""
+    rows = []
+    for obs, label in (("full", full_label), ("partial", lambda e: student_label(e, "partial"))):
+        cols = [
+            ds[list(collect.VARS)]
+            .sel(pursuer=label(e), evader=e, drop=True)
+            .expand_dims(evader=[e])
+            for e in TRAIN_EVADERS
+        ]
+        rows.append(xr.concat(cols, "evader").expand_dims(pursuer=[obs]))
+    view = xr.concat(rows, "pursuer")
+    view.attrs.update(ds.attrs)
+    return view
+
+
+def _filled(view, obs, e):
+    horizon = float(view.attrs.get("horizon_s", 20.0))
+    return view.time_to_capture.sel(pursuer=obs, evader=e).fillna(horizon).values
+
+
+def claims(view: xr.Dataset) -> list[str]:
+    mean = lambda a: float(a.mean())  # noqa: E731
+    diff = lambda a, b: float(b.mean() - a.mean())  # noqa: E731
+    lines = [
+        "| teacher (own evader) | full: mean t [s] | partial: mean t [s] | drop: partial - full "
+        "[s] | full capture | partial capture |",
+        "|---|---|---|---|---|---|",
+    ]
+    drops = {}
+    for e in TRAIN_EVADERS:
+        f, p = _filled(view, "full", e), _filled(view, "partial", e)
+        drops[e] = tables.resample(diff, f, p)
+        cf = view.captured.sel(pursuer="full", evader=e).values.mean()
+        cp = view.captured.sel(pursuer="partial", evader=e).values.mean()
+        lines.append(
+            f"| {e} | {tables.fmt(tables.resample(mean, f))} | "
+            f"{tables.fmt(tables.resample(mean, p))} | {tables.fmt(drops[e])} | {cf:.3f} | "
+            f"{cp:.3f} |"
+        )
+    fr, fm, fg = (_filled(view, "full", e) for e in TRAIN_EVADERS)
+    d_rm = tables.resample(diff, fr, fm)
+    indist = d_rm[1] <= 0 <= d_rm[2] or abs(d_rm[0]) < 0.1 * fr.mean()
+    longest = fg.mean() > max(fr.mean(), fm.mean())
+    c3 = "yes" if indist and longest else ("partly" if indist or longest else "no")
+    worst = max(drops, key=lambda e: drops[e][0])
+    c4 = "yes" if worst == "game" else "no"
+    lines += [
+        "",
+        "Uncaptured episodes count as the horizon (20 s). Intervals: 95 % bootstrap over ICs "
+        "and seeds (paired).",
+        "",
+        "| claim | paper | measured | holds |",
+        "|---|---|---|---|",
+        "| C3 | with perfect state, capture time vs random and vs MARL is indistinguishable; the "
+        "game evader gives the longest | full-observation mean t: random "
+        f"{fr.mean():.2f}, marl {fm.mean():.2f} (difference {tables.fmt(d_rm)}), game "
+        f"{fg.mean():.2f} s | {c3} |",
+        "| C4 | the game teacher is the poorest supervisor: largest drop from full to partial | "
+        + ", ".join(f"{e}: {tables.fmt(drops[e])} s" for e in TRAIN_EVADERS)
+        + f"; largest: {worst} | {c4} |",
+    ]
+    return lines
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ap = OneLineParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    add_pipeline_arguments(ap, "results/distillation")
+    args = ap.parse_args(argv)
+    try:
+        plan = Plan(resolve_preset(args))
+        per_seed = {
+            s: [plan.eval_teacher(e, s) for e in TRAIN_EVADERS if e != "game"]
+            + [plan.eval_student(e, "partial", s) for e in TRAIN_EVADERS]
+            for s in plan.p["seeds"]
+        }
+        reference = plan.eval_reference()
+        records = run_pipeline(plan, args)
+    except (ConfigError, pipeline.PipelineError) as e:
+        sys.stderr.write(f"{PROG}: error: {e}\n")
+        return 2
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    ds = collect.gather(records, per_seed, [reference])
+    view = own_evader_view(ds)
+    write_netcdf(view, out / "eval.nc")
+    s0 = int(view.seed.values[0])
+    fig = capture_heatmaps(view.sel(seed=s0), out / "heatmaps.png", fov=1.54)
+    plt.close(fig)
+    rows = tables.summarise(view)
+    tables.write_csv(rows, out / "summary.csv")
+    text = "\n".join(
+        [
+            "# Distillation: each teacher vs its own evader, full vs partial observation",
+            "",
+            f"Preset `{args.preset}`, seeds {list(view.seed.values)}, {view.sizes['ic']} ICs. "
+            "Rows: full = the teacher (PPO with the privileged future; for game the HJI "
+            "pursuer), partial = its DAgger student on the KF estimate (FOV 1.54 rad).",
+            "",
+            tables.markdown(rows),
+            "",
+            *claims(view),
+            "",
+        ]
+    )
+    (out / "summary.md").write_text(text)
+    (out / "command.txt").write_text(
+        " ".join(["python -m studies.distillation", *argv]).strip() + "\n"
+    )
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,124 @@
+"""The stages the paper's studies share: the value tube, a teacher per training evader, the MARL
+evader, a full- and a partial-observation student per teacher, their evaluations, the reference
+pursuers and the oracles. Studies take the part they need; equal stages have equal keys, so
+what one study trained another reuses.
+
+Names: tube, teacher/<evader>/s<seed>, marl, student/<evader>-<mode>/s<seed>,
+eval/<evader>-<mode>/s<seed>, eval/teacher-<evader>/s<seed>, eval/reference, oracles.
+The game "teacher" is the HJI game pursuer itself (no training); its students learn its actions.
+"""
+
+from __future__ import annotations
+
+from learning import presets as lp
+from learning.student import StudentConfig
+from learning.teacher import TeacherConfig
+from studies.pipeline import Stage
+from studies.stages import values_of
+
+TRAIN_EVADERS = ("random", "marl", "game")
+TEST_EVADERS = ("random", "marl", "game", "dubins", "fov-evader")
+MODES = ("full", "partial")
+REFERENCES = ("pure-pursuit", "pure-pursuit-kf", "game")
+MARL_SEED = 0  # one MARL evader, trained against the seed-0 teacher vs random, for every seed
+S = "studies.stages:"
+
+
+def student_label(evader: str, mode: str) -> str:
+    return f"{mode}-{evader}"
+
+
+def teacher_label(evader: str) -> str:
+    return f"teacher-{evader}"
+
+
+class Plan:
+    def __init__(self, preset: dict):
+        self.p = preset
+        self.game = preset["game"]
+        self.stages: dict[str, Stage] = {}
+        self._add(Stage("tube", S + "tube", {"game": self.game}))
+
+    def _add(self, stage: Stage) -> str:
+        self.stages.setdefault(stage.name, stage)
+        return stage.name
+
+    def _common(self) -> dict:
+        return {"game": self.game}
+
+    def teacher(self, evader: str, seed: int) -> str | None:
+        """The stage of the PPO teacher trained against `evader` (None for the game teacher)."""
+        if evader == "game":
+            return None
+        name, over = self.p["teacher"]
+        values = values_of(
+            TeacherConfig, lp.TEACHER, name, "TeacherConfig", {**over, "evader": evader}
+        )
+        values["seed"] = seed
+        needs = {"tube": "tube"}
+        if evader == "marl":
+            needs["marl"] = self.marl()
+        return self._add(
+            Stage(f"teacher/{evader}/s{seed}", S + "teacher", {"values": values}, needs)
+        )
+
+    def marl(self) -> str:
+        from learning.marl import MarlConfig
+
+        name, over = self.p["marl"]
+        values = values_of(MarlConfig, lp.MARL, name, "MarlConfig", {**over, "seed": MARL_SEED})
+        values.pop("pursuer", None)
+        needs = {"teacher": self.teacher("random", MARL_SEED)}
+        return self._add(Stage("marl", S + "marl", {"values": values}, needs))
+
+    def student(self, evader: str, mode: str, seed: int) -> str:
+        name, over = self.p["student"]
+        values = values_of(StudentConfig, lp.STUDENT, name, "StudentConfig", over)
+        values.update(mode=mode, seed=seed, evader=evader)
+        needs = {"tube": "tube"}
+        t = self.teacher(evader, seed)
+        if t is not None:
+            needs["teacher"] = t
+        if evader == "marl":
+            needs["marl"] = self.marl()
+        return self._add(
+            Stage(
+                f"student/{student_label(evader, mode)}/s{seed}",
+                S + "student",
+                {"values": values, **self._common()},
+                needs,
+            )
+        )
+
+    def _eval(self, name: str, pursuers: list[dict], needs: dict, evaders) -> str:
+        needs = {"tube": "tube", **needs}
+        if "marl" in evaders:
+            needs["marl"] = self.marl()
+        cfg = {"pursuers": pursuers, "evaders": list(evaders), "ics": self.p["ics"]}
+        return self._add(Stage(name, S + "evaluate", {**cfg, **self._common()}, needs))
+
+    def eval_student(self, evader: str, mode: str, seed: int, evaders=TEST_EVADERS) -> str:
+        label = student_label(evader, mode)
+        spec = {"kind": "student", "label": label, "input": "student"}
+        needs = {"student": self.student(evader, mode, seed)}
+        return self._eval(f"eval/{label}/s{seed}", [spec], needs, evaders)
+
+    def eval_teacher(self, evader: str, seed: int, evaders=TEST_EVADERS) -> str:
+        """A PPO teacher (true state and the privileged future), or for "game" the HJI pursuer."""
+        if evader == "game":
+            return self.eval_reference(evaders)
+        spec = {"kind": "teacher", "label": teacher_label(evader), "input": "teacher"}
+        needs = {"teacher": self.teacher(evader, seed)}
+        return self._eval(f"eval/{teacher_label(evader)}/s{seed}", [spec], needs, evaders)
+
+    def eval_reference(self, evaders=TEST_EVADERS) -> str:
+        specs = [{"kind": "registry", "label": r, "name": r} for r in REFERENCES]
+        return self._eval("eval/reference", specs, {}, evaders)
+
+    def oracles(self, evaders=TEST_EVADERS) -> str:
+        planned = [e for e in evaders if e in ("random", "dubins")]  # the non-reactive ones
+        cfg = {"evaders": planned, "ics": self.p["ics"], **self._common()}
+        return self._add(Stage("oracles", S + "oracles", cfg, {"tube": "tube"}))
+
+    def all(self) -> list[Stage]:
+        return list(self.stages.values())

@@ -1,0 +1,168 @@
+"""The stage functions of the studies' pipelines (studies.pipeline): f(config, out, inputs).
+
+Each builds its component's config from `config` (plain JSON, what the cache key hashes) plus
+the folders of the stages it needs (paths are not part of the key: they follow from the keys),
+runs it with resume, and returns a small JSON summary. Outputs stay in `out`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from pathlib import Path
+
+import numpy as np
+
+from learning.env import WorldConfig
+
+MARL_EVADER = "evader.pt"  # the file of the marl stage that evaders.make("marl") loads
+EVAL_FILE = "eval.nc"
+
+
+def _evader_params(evader: str, config: dict, inputs: dict) -> dict:
+    """Parameters of a registry evader: the game's solve parameters, or the MARL checkpoint."""
+    if evader == "marl":
+        return {"checkpoint": str(inputs["marl"] / MARL_EVADER)}
+    if evader == "game":
+        return dict(config.get("game", {}), progress=False)
+    return {}
+
+
+def tube(config: dict, out: Path, inputs: dict) -> dict:
+    """Solve (or find in hjreach's cache) the value tube every game agent reads, before the
+    stages that need it run in parallel and would each solve it."""
+    from evaders.game import GameSolveConfig, game_policy
+
+    world = WorldConfig()
+    _, key = game_policy(
+        world.pursuer,
+        world.evader,
+        world.capture_radius,
+        world.horizon_s,
+        GameSolveConfig(**config.get("game", {})),
+        progress=False,
+    )
+    return {"value_key": key}
+
+
+def teacher(config: dict, out: Path, inputs: dict) -> dict:
+    from learning.teacher import TeacherConfig, train
+
+    values = dict(config["values"])
+    values["evader_params"] = _evader_params(values["evader"], config, inputs)
+    res = train(TeacherConfig(**values), out, progress=False)
+    return _last(res["history"])
+
+
+def marl(config: dict, out: Path, inputs: dict) -> dict:
+    from learning.marl import MarlConfig, train
+
+    values = dict(config["values"], pursuer=str(inputs["teacher"] / "checkpoint.pt"))
+    res = train(MarlConfig(**values), out, progress=False)
+    return _last(res["history"])
+
+
+def student(config: dict, out: Path, inputs: dict) -> dict:
+    from learning.student import GAME_TEACHER, StudentConfig, train
+
+    values = dict(config["values"])
+    if "teacher" in inputs:
+        values["teacher"] = str(inputs["teacher"] / "checkpoint.pt")
+    else:
+        values["teacher"] = GAME_TEACHER
+        values["teacher_params"] = dict(config.get("game", {}))
+    evader = values.get("evader") or "game"
+    values["evader_params"] = _evader_params(evader, config, inputs)
+    res = train(StudentConfig(**values), out, progress=False)
+    return _last(res["history"])
+
+
+def pursuer_factory(spec: dict, config: dict, inputs: dict):
+    """(label, zero-argument factory) of a pursuer spec: a trained student or teacher (from the
+    folder of the stage named in inputs), or a registry pursuer."""
+    kind, label = spec["kind"], spec["label"]
+    if kind == "student":
+        from learning.student import StudentPursuer, load_student
+
+        net, _ = load_student(inputs[spec["input"]] / "checkpoint.pt")
+        return label, lambda: StudentPursuer(net)
+    if kind == "teacher":
+        from learning.teacher import TeacherPursuer, load_teacher
+
+        policy, _ = load_teacher(inputs[spec["input"]] / "checkpoint.pt")
+        return label, lambda: TeacherPursuer(policy)
+    from learning import pursuers
+
+    params = dict(config.get("game", {}), progress=False) if spec["name"].startswith("game") else {}
+    return label, lambda: pursuers.make(spec["name"], **params)
+
+
+def evaluate(config: dict, out: Path, inputs: dict) -> dict:
+    """Pursuers x evaders on the fixed ICs, with the SPEC camera and filter (pursuers on true
+    state ignore it); writes eval.nc."""
+    from learning.evaluate import evaluate as run_eval
+    from learning.evaluate import write_netcdf
+
+    ps = [pursuer_factory(p, config, inputs) for p in config["pursuers"]]
+    params = {e: _evader_params(e, config, inputs) for e in config["evaders"]}
+    params["game"] = dict(config.get("game", {}), progress=False)
+    ds = run_eval(ps, config["evaders"], config["ics"], 0, params=params)
+    write_netcdf(ds, out / EVAL_FILE)
+    rates = ds.captured.mean("ic")
+    return {
+        f"{p}/{e}": float(rates.sel(pursuer=p, evader=e))
+        for p in ds.pursuer.values
+        for e in ds.evader.values
+    }
+
+
+def oracles(config: dict, out: Path, inputs: dict) -> dict:
+    """Per IC: the HJI game value's time-to-capture, and the clairvoyant bound against each
+    non-reactive evader (the minimum-time intercept of its realised path); writes eval.nc."""
+    from learning.evaluate import evaluate as run_eval
+    from learning.evaluate import write_netcdf
+
+    params = {"game": dict(config.get("game", {}), progress=False)}
+    ds = run_eval(
+        ["pure-pursuit"],
+        config["evaders"],
+        config["ics"],
+        0,
+        params=params,
+        clairvoyant=True,
+        hji=True,
+    )
+    keep = ["hji_time", "hji_in_grid", "clairvoyant_time"]
+    write_netcdf(ds[keep], out / EVAL_FILE)
+    return {
+        "hji_mean_s": _nanmean(ds.hji_time.values),
+        **{
+            f"clairvoyant_mean_s/{e}": _nanmean(ds.clairvoyant_time.sel(evader=e).values)
+            for e in ds.evader.values
+        },
+    }
+
+
+def _nanmean(a) -> float:
+    a = np.asarray(a, float)
+    return float(np.nanmean(a)) if np.isfinite(a).any() else math.nan
+
+
+def _last(history: list[dict]) -> dict:
+    last = history[-1] if history else {}
+    return {k: v for k, v in last.items() if isinstance(v, int | float) and math.isfinite(v)}
+
+
+def values_of(cls, table: dict, preset: str, owner: str, overrides: dict) -> dict:
+    """A config class's field values for a learning preset plus overrides (nested dicts such as
+    net and ppo are merged), as JSON data for a stage config."""
+    from learning import presets
+
+    d = presets.preset(table, preset, owner)
+    for k, v in overrides.items():
+        d[k] = {**d.get(k, {}), **v} if isinstance(v, dict) and isinstance(d.get(k), dict) else v
+    names = {f.name for f in dataclasses.fields(cls)}
+    unknown = sorted(set(d) - names)
+    if unknown:
+        raise ValueError(f"{owner} has no field(s) {', '.join(unknown)}")
+    return d

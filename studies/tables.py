@@ -1,0 +1,136 @@
+"""Summaries of evaluation Datasets with dims (seed, pursuer, evader, ic): capture rate and
+time-to-capture with bootstrap intervals, as a DataFrame-free list of rows, CSV and Markdown.
+
+Intervals resample the initial conditions and the seeds together (a two-level bootstrap:
+seeds with replacement, then ICs with replacement, the same ICs for every seed so pairings
+stay paired), 95 % percentile intervals.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import numpy as np
+import xarray as xr
+
+STATS = ("capture_rate", "mean_ttc", "median_ttc")
+
+
+def _stat(name: str) -> Callable[[np.ndarray, np.ndarray], float]:
+    def rate(cap, t):
+        return float(cap.mean())
+
+    def mean(cap, t):
+        return float(np.nanmean(t)) if np.isfinite(t).any() else math.nan
+
+    def median(cap, t):
+        return float(np.nanmedian(t)) if np.isfinite(t).any() else math.nan
+
+    return {"capture_rate": rate, "mean_ttc": mean, "median_ttc": median}[name]
+
+
+def resample(fn: Callable[..., float], *arrays: np.ndarray, n: int = 1000, seed: int = 0):
+    """(fn(*arrays), low, high): fn of (seed, ic) arrays, all resampled with the same seeds and
+    the same ICs (so a difference between two pursuers stays paired)."""
+    est = fn(*arrays)
+    rng = np.random.default_rng(seed)
+    s, k = arrays[0].shape
+    draws = []
+    for _ in range(n):
+        si, ii = rng.integers(0, s, s), rng.integers(0, k, k)
+        draws.append(fn(*(a[si][:, ii] for a in arrays)))
+    draws = np.asarray(draws, float)
+    draws = draws[np.isfinite(draws)]
+    if draws.size == 0:
+        return est, math.nan, math.nan
+    lo, hi = np.percentile(draws, [2.5, 97.5])
+    return est, float(lo), float(hi)
+
+
+def bootstrap(cap: np.ndarray, t: np.ndarray, stat: str, n: int = 1000, seed: int = 0):
+    """(estimate, low, high) of a statistic of (seed, ic) arrays of captured / time-to-capture."""
+    return resample(_stat(stat), cap, t, n=n, seed=seed)
+
+
+def summarise(ds: xr.Dataset, n_boot: int = 1000) -> list[dict]:
+    """One row per (pursuer, evader) present (pairs with no data, all-NaN seeds, are left out)."""
+    rows = []
+    for p in ds.pursuer.values:
+        for e in ds.evader.values:
+            sel = ds.sel(pursuer=p, evader=e)
+            cap = sel.captured.values.astype(float)
+            t = sel.time_to_capture.values
+            have = ~np.isnan(cap).all(-1)  # seeds this pursuer was evaluated on
+            if not have.any():
+                continue
+            cap, t = np.nan_to_num(cap[have]).astype(bool), t[have]
+            row = {"pursuer": str(p), "evader": str(e), "seeds": int(have.sum())}
+            for st in STATS:
+                row[st], row[st + "_lo"], row[st + "_hi"] = bootstrap(cap, t, st, n_boot)
+            if "hji_time" in ds:
+                h = ds.hji_time.values
+                ratio = t / h[None, :]
+                ok = np.isfinite(ratio)
+                row["mean_ratio_to_hji"] = float(ratio[ok].mean()) if ok.any() else math.nan
+            if "clairvoyant_time" in ds and e in ds.clairvoyant_time.evader.values:
+                c = ds.clairvoyant_time.sel(evader=e).values
+                ratio = t / c[None, :]
+                ok = np.isfinite(ratio)
+                row["mean_ratio_to_clairvoyant"] = float(ratio[ok].mean()) if ok.any() else math.nan
+            rows.append(row)
+    return rows
+
+
+def write_csv(rows: Sequence[dict], path: str | os.PathLike) -> Path:
+    path = Path(path)
+    keys: list[str] = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    tmp = path.with_name(f".{path.name}.tmp")
+    with open(tmp, "w", newline="") as f:
+        w = csv.DictWriter(f, keys)
+        w.writeheader()
+        w.writerows(rows)
+    os.replace(tmp, path)
+    return path
+
+
+def ci(row: dict, stat: str, digits: int = 2) -> str:
+    return fmt((row[stat], row[stat + "_lo"], row[stat + "_hi"]), digits)
+
+
+def fmt(interval: tuple[float, float, float], digits: int = 2) -> str:
+    m, lo, hi = interval
+    if not math.isfinite(m):
+        return "n/a"
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        return f"{m:.{digits}f}"
+    return f"{m:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+
+
+def markdown(rows: Sequence[dict]) -> str:
+    ratio_h = any("mean_ratio_to_hji" in r for r in rows)
+    ratio_c = any("mean_ratio_to_clairvoyant" in r for r in rows)
+    head = "| pursuer | evader | seeds | capture rate | mean t [s] | median t [s] |"
+    rule = "|---|---|---|---|---|---|"
+    if ratio_h:
+        head, rule = head + " t / HJI t |", rule + "---|"
+    if ratio_c:
+        head, rule = head + " t / clairvoyant t |", rule + "---|"
+    lines = [head, rule]
+    for r in rows:
+        line = (
+            f"| {r['pursuer']} | {r['evader']} | {r['seeds']} | {ci(r, 'capture_rate', 3)} | "
+            f"{ci(r, 'mean_ttc')} | {ci(r, 'median_ttc')} |"
+        )
+        if ratio_h:
+            line += f" {r.get('mean_ratio_to_hji', math.nan):.2f} |"
+        if ratio_c:
+            v = r.get("mean_ratio_to_clairvoyant", math.nan)
+            line += f" {v:.2f} |" if math.isfinite(v) else " - |"
+        lines.append(line)
+    return "\n".join(lines)

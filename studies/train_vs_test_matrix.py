@@ -1,0 +1,233 @@
+"""The train-vs-test matrix (paper claim C6), the toolkit's main job.
+
+    python -m studies.train_vs_test_matrix [--preset default|smoke|paper] [--jobs N]
+        [--scheduler ADDRESS] [--seeds 0,1,2] [--out results/train_vs_test_matrix]
+        [--cache cache/studies]
+
+Pursuers trained against {random, marl, game} (game: distilled from the HJI game pursuer), each
+as a full-observation (true state) and a partial-observation (FOV camera + Kalman filter)
+student, are evaluated against {random, marl, game, dubins, fov-evader} on the 500 fixed initial
+conditions, next to the reference pursuers (pure pursuit on the truth and on the KF estimate,
+the HJI game pursuer) and the oracles (HJI time-to-capture, clairvoyant bound).
+
+Every stage is cached under --cache by the hash of its config (studies.pipeline): a second run
+reuses everything, an interrupted one resumes. Writes to --out: matrix.nc (dims seed, pursuer,
+evader, ic), summary.csv / summary.md (capture rate, mean and median time-to-capture, 95 %
+bootstrap intervals over ICs and seeds), heatmaps.png (seed 0), capture_matrix.png, claims.md
+(C6) and command.txt.
+"""
+
+from __future__ import annotations
+
+import math
+import shlex
+import sys
+import time
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import xarray as xr  # noqa: E402
+
+from evaders.checks import ConfigError  # noqa: E402
+from learning.cli import OneLineParser  # noqa: E402
+from learning.evaluate import write_netcdf  # noqa: E402
+from studies import collect, pipeline, tables  # noqa: E402
+from studies.plan import MODES, TEST_EVADERS, TRAIN_EVADERS, Plan, student_label  # noqa: E402
+from studies.plots import capture_heatmaps  # noqa: E402
+from studies.presets import PIPELINE, pipeline_preset  # noqa: E402
+
+PROG = "python -m studies.train_vs_test_matrix"
+
+
+def add_pipeline_arguments(ap, out: str) -> None:
+    """The options every pipeline study takes."""
+    ap.add_argument("--preset", default="default", help=f"one of {', '.join(PIPELINE)}")
+    ap.add_argument("--seeds", help="comma-separated training seeds (default: the preset's)")
+    ap.add_argument("--jobs", type=int, help="local worker processes (default: the preset's)")
+    ap.add_argument("--scheduler", help="address of a Dask distributed scheduler")
+    ap.add_argument("--out", type=Path, default=Path(out))
+    ap.add_argument("--cache", type=Path, default=Path("cache/studies"))
+
+
+def resolve_preset(args) -> dict:
+    p = pipeline_preset(args.preset)
+    if args.seeds is not None:
+        try:
+            seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+        except ValueError:
+            raise ConfigError(f"--seeds {args.seeds!r} must be comma-separated integers") from None
+        if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+            raise ConfigError(f"--seeds {args.seeds!r} must list distinct seeds >= 0")
+        p["seeds"] = seeds
+    if args.jobs is not None:
+        if args.jobs < 1:
+            raise ConfigError(f"--jobs {args.jobs} must be >= 1")
+        p["jobs"] = args.jobs
+    return p
+
+
+def build(plan: Plan) -> tuple[dict[int, list[str]], str, str]:
+    seeds = plan.p["seeds"]
+    per_seed = {
+        s: [plan.eval_student(e, m, s) for e in TRAIN_EVADERS for m in MODES] for s in seeds
+    }
+    return per_seed, plan.eval_reference(), plan.oracles()
+
+
+def run_pipeline(plan: Plan, args) -> dict:
+    t0 = time.perf_counter()
+    records = pipeline.run(plan.all(), args.cache, jobs=plan.p["jobs"], scheduler=args.scheduler)
+    sys.stderr.write(f"pipeline: {len(records)} stages in {time.perf_counter() - t0:.1f} s\n")
+    return records
+
+
+def write_command(out: Path, argv) -> None:
+    cmd = " ".join(["python -m", PROG.split()[-1], *map(shlex.quote, argv)])
+    (out / "command.txt").write_text(cmd + "\n")
+
+
+def matrix_plot(rows: list[dict], pursuers, evaders, path: Path, horizon: float) -> None:
+    """Capture rate and mean time-to-capture (uncaptured excluded) as pursuer x evader grids."""
+    cap = np.full((len(pursuers), len(evaders)), np.nan)
+    ttc = np.full_like(cap, np.nan)
+    for r in rows:
+        i, j = pursuers.index(r["pursuer"]), evaders.index(r["evader"])
+        cap[i, j], ttc[i, j] = r["capture_rate"], r["mean_ttc"]
+    fig, axes = plt.subplots(
+        1, 2, figsize=(4 + 2.4 * len(evaders), 1.2 + 0.5 * len(pursuers)), constrained_layout=True
+    )
+    for ax, data, title, cmap, vmax in (
+        (axes[0], cap, "capture rate", "viridis", 1.0),
+        (axes[1], ttc, "mean time-to-capture [s] (captured only)", "magma_r", horizon),
+    ):
+        im = ax.imshow(data, cmap=cmap, vmin=0.0, vmax=vmax, aspect="auto")
+        for i in range(data.shape[0]):
+            for j in range(data.shape[1]):
+                v = data[i, j]
+                if math.isfinite(v):
+                    ax.text(
+                        j,
+                        i,
+                        f"{v:.2f}" if vmax == 1 else f"{v:.1f}",
+                        ha="center",
+                        va="center",
+                        fontsize=8,
+                        color="w" if v < 0.6 * vmax else "k",
+                    )
+        ax.set_xticks(range(len(evaders)), evaders, rotation=30, ha="right")
+        ax.set_yticks(range(len(pursuers)), pursuers)
+        ax.set_xlabel("test evader")
+        ax.set_title(title)
+        fig.colorbar(im, ax=ax, shrink=0.8)
+    axes[0].set_ylabel("pursuer (trained against)")
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def _ttc_filled(ds: xr.Dataset, p: str, e: str) -> np.ndarray:
+    """(seed, ic) time-to-capture with uncaptured episodes counted as the horizon."""
+    horizon = float(ds.attrs.get("horizon_s", 20.0))
+    return ds.time_to_capture.sel(pursuer=p, evader=e).fillna(horizon).values
+
+
+def _rank_corr(a: np.ndarray, b: np.ndarray) -> float:
+    ra = np.argsort(np.argsort(a)).astype(float)
+    rb = np.argsort(np.argsort(b)).astype(float)
+    return float(np.corrcoef(ra, rb)[0, 1]) if ra.std() > 0 and rb.std() > 0 else math.nan
+
+
+def c6(ds: xr.Dataset) -> list[str]:
+    """C6: a pursuer trained on the optimal but less diverse game evader overfits: its capture
+    times against the random evader mirror those against the game evader."""
+    lines = [
+        "| pursuer | mean t vs random [s] | mean t vs game [s] | per-IC rank correlation of "
+        "t vs random with t vs game |",
+        "|---|---|---|---|",
+    ]
+    found = {}
+    for mode in MODES:
+        for ev in TRAIN_EVADERS:
+            p = student_label(ev, mode)
+            if p not in ds.pursuer.values:
+                continue
+            tr, tg = _ttc_filled(ds, p, "random"), _ttc_filled(ds, p, "game")
+            corr = [_rank_corr(tr[s], tg[s]) for s in range(tr.shape[0])]
+            found[p] = (tr.mean(), tg.mean(), float(np.nanmean(corr)))
+            lines.append(
+                f"| {p} | {tr.mean():.2f} | {tg.mean():.2f} | {np.nanmean(corr):.2f} "
+                f"(seeds: {', '.join(f'{c:.2f}' for c in corr)}) |"
+            )
+    g, r = found.get("partial-game"), found.get("partial-random")
+    if g and r:
+        slower = g[0] > r[0]
+        mirrors = g[2] > r[2]
+        verdict = "yes" if slower and mirrors else ("partly" if slower or mirrors else "no")
+        lines += [
+            "",
+            f"C6 (partial-observation students): pi_game vs random takes {g[0]:.2f} s against "
+            f"pi_rand's {r[0]:.2f} s ({'slower' if slower else 'not slower'}); the per-IC rank "
+            f"correlation of its times vs random with its times vs game is {g[2]:.2f} against "
+            f"pi_rand's {r[2]:.2f} ({'higher' if mirrors else 'not higher'}). Holds: {verdict}.",
+        ]
+    return lines
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ap = OneLineParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    add_pipeline_arguments(ap, "results/train_vs_test_matrix")
+    args = ap.parse_args(argv)
+    try:
+        plan = Plan(resolve_preset(args))
+        per_seed, reference, oracles = build(plan)
+        records = run_pipeline(plan, args)
+    except (ConfigError, pipeline.PipelineError) as e:
+        sys.stderr.write(f"{PROG}: error: {e}\n")
+        return 2
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    ds = collect.gather(records, per_seed, [reference], oracles)
+    ds.attrs["preset"] = args.preset
+    ds.attrs["stage_keys"] = " ".join(
+        f"{n}={Path(r['folder']).name}" for n, r in sorted(records.items())
+    )
+    write_netcdf(ds, out / "matrix.nc")
+    rows = tables.summarise(ds)
+    tables.write_csv(rows, out / "summary.csv")
+    pursuers = [str(p) for p in ds.pursuer.values]
+    evaders = [e for e in TEST_EVADERS if e in ds.evader.values]
+    horizon = float(ds.attrs.get("horizon_s", 20.0))
+    matrix_plot(rows, pursuers, evaders, out / "capture_matrix.png", horizon)
+    s0 = int(ds.seed.values[0])
+    fig = capture_heatmaps(ds.sel(seed=s0).sel(evader=evaders), out / "heatmaps.png", fov=1.54)
+    plt.close(fig)
+    text = "\n".join(
+        [
+            "# Train-vs-test matrix",
+            "",
+            f"Preset `{args.preset}`, training seeds {list(ds.seed.values)}, "
+            f"{ds.sizes['ic']} initial conditions (seed 0). Intervals: 95 % bootstrap over "
+            "ICs and seeds. Students: full = true state, partial = FOV 1.54 rad + Kalman "
+            "filter; pure-pursuit-kf acts on the KF estimate. Heatmaps: seed "
+            f"{s0}.",
+            "",
+            tables.markdown(rows),
+            "",
+            "## C6",
+            "",
+            *c6(ds),
+            "",
+        ]
+    )
+    (out / "summary.md").write_text(text)
+    write_command(out, argv)
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

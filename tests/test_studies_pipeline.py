@@ -1,0 +1,83 @@
+"""studies.pipeline: content-hash keys, caching, resume after a failure, and the same results
+inline, in local processes and on a local Dask cluster."""
+
+from __future__ import annotations
+
+import pytest
+
+from studies import pipeline
+from studies.pipeline import PipelineError, Stage
+
+RUN = "pipeline_toys:add"
+
+
+def diamond(log, fail_if=None, top=1):
+    c = lambda x, **kw: {"x": x, "log": str(log), **kw}  # noqa: E731
+    return [
+        Stage("a", RUN, c(top)),
+        Stage("b/left", RUN, c(10), {"up": "a"}),
+        Stage("b/right", RUN, c(100, fail_if=str(fail_if) if fail_if else None), {"up": "a"}),
+        Stage("c", RUN, c(1000), {"l": "b/left", "r": "b/right"}),
+    ]
+
+
+def runs(log) -> int:
+    return len(log.read_text().splitlines()) if log.exists() else 0
+
+
+def quiet(_):
+    pass
+
+
+def test_keys_follow_config_and_upstream(tmp_path):
+    k1 = pipeline.keys(diamond(tmp_path / "log"))
+    k2 = pipeline.keys(diamond(tmp_path / "log"))
+    k3 = pipeline.keys(diamond(tmp_path / "log", top=2))
+    assert k1 == k2
+    assert all(k3[n] != k1[n] for n in k1)  # a change upstream reaches every stage below
+    k4 = pipeline.keys(list(reversed(diamond(tmp_path / "log"))))
+    assert k4 == k1
+
+
+def test_bad_plans_are_refused(tmp_path):
+    with pytest.raises(PipelineError, match="not in the plan"):
+        pipeline.keys([Stage("a", RUN, {}, {"x": "missing"})])
+    with pytest.raises(PipelineError, match="cycle"):
+        pipeline.keys([Stage("a", RUN, {}, {"x": "b"}), Stage("b", RUN, {}, {"x": "a"})])
+    with pytest.raises(PipelineError, match="two stages"):
+        pipeline.keys([Stage("a", RUN), Stage("a", RUN)])
+    with pytest.raises(PipelineError, match="module:function"):
+        pipeline.keys([Stage("a", "nocolon")])
+
+
+def test_second_run_is_cached_and_a_failure_resumes(tmp_path):
+    log, flag = tmp_path / "log", tmp_path / "fail"
+    flag.touch()
+    with pytest.raises(PipelineError, match="b/right"):
+        pipeline.run(diamond(log, flag), tmp_path / "cache", say=quiet)
+    assert runs(log) == 3  # a, b/left, b/right (failed); c never started
+    flag.unlink()
+    rec = pipeline.run(diamond(log, flag), tmp_path / "cache", say=quiet)
+    assert runs(log) == 5  # only b/right and c ran again
+    assert rec["c"]["result"]["value"] == 1000 + (10 + 1) + (100 + 1)
+    pipeline.run(diamond(log, flag), tmp_path / "cache", say=quiet)
+    assert runs(log) == 5  # everything cached
+
+
+def test_processes_and_dask_give_the_inline_results(tmp_path):
+    inline = pipeline.run(diamond(tmp_path / "l1"), tmp_path / "c1", say=quiet)
+    procs = pipeline.run(diamond(tmp_path / "l2"), tmp_path / "c2", jobs=2, say=quiet)
+    pids = {line.split()[1] for line in (tmp_path / "l2").read_text().splitlines()}
+    assert len(pids) >= 1 and str(__import__("os").getpid()) not in pids  # ran in workers
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(
+        n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None
+    ) as cluster:
+        dask = pipeline.run(
+            diamond(tmp_path / "l3"),
+            tmp_path / "c3",
+            scheduler=cluster.scheduler_address,
+            say=quiet,
+        )
+    for name in inline:
+        assert procs[name]["result"] == inline[name]["result"] == dask[name]["result"]
