@@ -138,7 +138,10 @@ class MarlEvader(Evader):
     def command(self, obs: EvaderObs) -> Tensor:
         """The actor's command for this observation, within the evader's bounds."""
         with torch.no_grad():
-            raw = self.actor(self.config.features_of(obs))
+            return self.squash(self.actor(self.config.features_of(obs)))
+
+    def squash(self, raw: Tensor) -> Tensor:
+        """The actor's raw output mapped onto the evader's bounds."""
         if self.config.squash == "tanh":
             return self.low + 0.5 * (torch.tanh(raw) + 1.0) * (self.high - self.low)
         return torch.clamp(raw, self.low, self.high)

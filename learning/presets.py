@@ -74,6 +74,39 @@ STUDENT = {
     ),
 }
 
+MARL = {
+    "smoke": dict(
+        num_envs=64,
+        iterations=6,
+        checkpoint_every=2,
+        eval_every=0,
+        eval_ics=50,
+        actor=dict(hidden=(32, 32)),
+        critic_hidden=(32, 32),
+        ppo=dict(steps_per_env=10),
+    ),
+    "quick": dict(
+        num_envs=1024,
+        iterations=200,
+        checkpoint_every=25,
+        eval_every=25,
+        eval_ics=500,
+        actor=dict(hidden=(128, 128)),
+        critic_hidden=(128, 128),
+        ppo=dict(steps_per_env=16),
+    ),
+    "paper": dict(
+        num_envs=4096,
+        iterations=4001,
+        checkpoint_every=100,
+        eval_every=100,
+        eval_ics=500,
+        actor=dict(hidden=(512, 256, 128)),
+        critic_hidden=(512, 256, 128),
+        ppo=dict(steps_per_env=24),
+    ),
+}
+
 
 def preset(table: dict, name: str, owner: str) -> dict:
     if name not in table:

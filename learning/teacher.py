@@ -28,6 +28,7 @@ import torch
 from torch import Tensor
 
 import evaders as evaders_pkg
+from evaders.base import Evader
 from evaders.checks import ConfigError, check_choice, check_int, check_number
 from learning import checkpoints, curves, presets
 from learning.cli import OneLineParser, add_run_arguments, overrides
@@ -204,14 +205,18 @@ def load_teacher(path, field: str = "teacher") -> tuple[ActorCritic, TeacherConf
     return policy, cfg
 
 
-def greedy_episodes(policy: ActorCritic, cfg: TeacherConfig, n_ics: int, evader: str = ""):
+def greedy_episodes(policy: ActorCritic, cfg: TeacherConfig, n_ics: int, evader: str | Evader = ""):
     """learning.evaluate.run_episodes of the greedy policy on the fixed evaluation ICs (seed 0,
-    the same world and random streams as learning.evaluate.evaluate), true state."""
+    the same world and random streams as learning.evaluate.evaluate), true state. evader: a
+    registry name (default: cfg.evader; made with cfg.evader_params) or an Evader instance."""
     from learning.evaluate import initial_conditions, run_episodes
 
     world = dataclasses.replace(cfg.world(0, n_ics), stagger_start=False)
     ics = initial_conditions(n_ics, 0, world)
-    ev = evaders_pkg.make(evader or cfg.evader, **cfg.evader_params)
+    if isinstance(evader, Evader):
+        ev = evader
+    else:
+        ev = evaders_pkg.make(evader or cfg.evader, **cfg.evader_params)
     was_training = policy.training
     policy.eval()
     out = run_episodes(TeacherPursuer(policy), ev, ics, world, None)

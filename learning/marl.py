@@ -1,0 +1,439 @@
+"""The MARL evader: PPO against a frozen, fully observable teacher pursuer (SPEC "marl").
+
+    python -m learning.marl --preset quick --pursuer runs/teacher-random/checkpoint.pt \
+        --out runs/marl [--seed 0] [--iterations N] [--max-minutes M] [--device cuda]
+
+Writes <out>/checkpoint.pt (training state), <out>/evader.pt (evaders.marl.save_actor format:
+evaders.make("marl", checkpoint=...) loads it), curves.csv and curves.png. Re-running the same
+command resumes from the last checkpoint; segments, seeding and resume work as in
+learning.teacher (bitwise-identical final weights after a kill).
+
+The evader is rewarded +0.4 d^2 per step and -16 on capture (SPEC, R's scaling of the paper's
++2 d^2 / -80); PPO sees it times `reward_scale` (0.01: d grows to tens of metres while the
+pursuer is slow, and the value clip is absolute), the curves show it unscaled. Its action fills
+an 8-step command buffer (evaders.marl.MarlEvader): the command chosen now is executed
+`buffer_steps` steps later. PPO works in the actor's raw (pre-squash)
+output space: the Gaussian action a ~ N(mu, std) is squashed onto the evader's bounds only when
+it enters the buffer. The critic sees the actor's features, the committed buffer (in the order
+due, scaled to [-1, 1]) and the time-to-go, so its state is Markov although the actor's is not.
+
+Pursuer speed curriculum: the paper raises the pre-trained pursuer's speed by 20 % at iterations
+[1800, 2000, 2400, 2800, 3100, 3800] of 4001 and does not say where it starts; SPEC caps it at
+3 m/s. We start at cap / 1.2^6 (~1.0 m/s), so the sixth step lands exactly on the 3 m/s cap, and
+scale the milestones to the run length (fractions of `iterations`). The teacher's linear speed
+command is multiplied by speed / v_max (its turn rate is untouched). Greedy evaluations always
+use the teacher at full speed.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+from evaders.base import EvaderObs, WorldSpec
+from evaders.checks import ConfigError, check_int, check_number
+from evaders.marl import MarlActorConfig, MarlEvader, save_actor
+from learning import checkpoints, curves, presets
+from learning.cli import OneLineParser, add_run_arguments, overrides
+from learning.env import PursuitEvasionEnv
+from learning.networks import EmpiricalNormalization, mlp
+from learning.ppo import PPO, PPOConfig, gaussian_log_prob
+from learning.storage import RolloutStorage
+from learning.teacher import (
+    TeacherPursuer,
+    _to,
+    greedy_episodes,
+    load_teacher,
+    segment_seed,
+)
+
+#: the paper's curriculum milestones, as fractions of its 4001 iterations
+PAPER_MILESTONES = tuple(m / 4001 for m in (1800, 2000, 2400, 2800, 3100, 3800))
+
+
+@dataclass(frozen=True)
+class MarlConfig:
+    pursuer: str = ""  # a teacher checkpoint (learning.teacher), trained vs random
+    seed: int = 0
+    num_envs: int = 1024
+    iterations: int = 300
+    checkpoint_every: int = 25  # iterations per segment (see learning.teacher)
+    eval_every: int = 25  # iterations between greedy evaluations on fixed ICs; 0: off
+    eval_ics: int = 500
+    max_minutes: float = 0.0  # stop after this much wall-clock; 0: no limit
+    device: str = "cpu"
+    distance_reward: float = 0.4  # evader reward +distance_reward * d^2 per step
+    capture_penalty: float = 16.0  # and -capture_penalty on capture
+    reward_scale: float = 0.01  # the learner sees reward * reward_scale (curves: unscaled)
+    init_std: float = 1.0  # initial action std in the actor's raw (pre-squash) space
+    actor: MarlActorConfig = field(default_factory=MarlActorConfig)
+    critic_hidden: tuple[int, ...] = (128, 128)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+    milestones: tuple[float, ...] = PAPER_MILESTONES  # fractions of `iterations`
+    speed_factor: float = 1.2
+    speed_cap: float = 3.0  # [m/s]
+    speed_start: float = 0.0  # [m/s]; 0: speed_cap / speed_factor ** len(milestones)
+
+    def __post_init__(self) -> None:
+        c = "MarlConfig"
+        if not isinstance(self.pursuer, str) or not self.pursuer:
+            raise ConfigError(f"{c}.pursuer = {self.pursuer!r} must name a teacher checkpoint")
+        check_int(c, "seed", self.seed, 0)
+        check_int(c, "num_envs", self.num_envs, 1)
+        check_int(c, "iterations", self.iterations, 1)
+        check_int(c, "checkpoint_every", self.checkpoint_every, 1)
+        check_int(c, "eval_every", self.eval_every, 0)
+        check_int(c, "eval_ics", self.eval_ics, 1)
+        check_number(c, "max_minutes", self.max_minutes, 0.0, math.inf)
+        check_number(c, "distance_reward", self.distance_reward, 0.0, 1e6)
+        check_number(c, "capture_penalty", self.capture_penalty, 0.0, 1e6)
+        check_number(c, "reward_scale", self.reward_scale, 0.0, 1e6, lo_open=True)
+        check_number(c, "init_std", self.init_std, 0.0, 10.0, lo_open=True)
+        if isinstance(self.actor, dict):
+            object.__setattr__(self, "actor", MarlActorConfig(**self.actor))
+        if isinstance(self.ppo, dict):
+            object.__setattr__(self, "ppo", PPOConfig(**self.ppo))
+        hidden = tuple(int(h) for h in self.critic_hidden)
+        object.__setattr__(self, "critic_hidden", hidden)
+        for i, h in enumerate(hidden):
+            check_int(c, f"critic_hidden[{i}]", h, 1, 1 << 16)
+        ms = tuple(float(m) for m in self.milestones)
+        object.__setattr__(self, "milestones", ms)
+        for i, m in enumerate(ms):
+            check_number(c, f"milestones[{i}]", m, 0.0, 1.0)
+        if list(ms) != sorted(ms):
+            raise ConfigError(f"{c}.milestones = {ms} must be non-decreasing")
+        check_number(c, "speed_factor", self.speed_factor, 1.0, 100.0)
+        check_number(c, "speed_cap", self.speed_cap, 0.0, 1e3, lo_open=True)
+        check_number(c, "speed_start", self.speed_start, 0.0, self.speed_cap)
+        if self.ppo.minibatches > self.num_envs * self.ppo.steps_per_env:
+            raise ConfigError(
+                f"{c}.ppo.minibatches = {self.ppo.minibatches} exceeds the rollout's samples"
+            )
+        if self.device.startswith("cuda") and not torch.cuda.is_available():
+            raise ConfigError(f"{c}.device = {self.device!r} but no CUDA device is available")
+        # the frozen pursuer: fails now, naming the field, if missing or not a teacher
+        load_teacher(self.pursuer, f"{c}.pursuer")
+
+    def to_dict(self) -> dict:
+        return json.loads(json.dumps(dataclasses.asdict(self)))
+
+    @classmethod
+    def from_dict(cls, d: dict) -> MarlConfig:
+        return cls(**d)
+
+    @classmethod
+    def from_preset(cls, name: str = "quick", **overrides) -> MarlConfig:
+        d = presets.preset(presets.MARL, name, "MarlConfig")
+        for k in ("actor", "ppo"):
+            d[k] = {**d.get(k, {}), **overrides.pop(k, {})}
+        return cls(**{**d, **overrides})
+
+    @property
+    def first_speed(self) -> float:
+        if self.speed_start > 0:
+            return self.speed_start
+        return self.speed_cap / self.speed_factor ** len(self.milestones)
+
+    def milestone_iterations(self) -> list[int]:
+        """The curriculum milestones of this run, in iterations (the paper's at 4001)."""
+        return [round(m * self.iterations) for m in self.milestones]
+
+    def pursuer_speed(self, iteration: int) -> float:
+        """The pursuer's top speed [m/s] during 0-based `iteration`: x speed_factor at every
+        milestone reached, capped at speed_cap."""
+        k = sum(iteration >= m for m in self.milestone_iterations())
+        return min(self.speed_cap, self.first_speed * self.speed_factor**k)
+
+
+def evader_reward(distance2: Tensor, captured: Tensor, cfg: MarlConfig) -> Tensor:
+    """The evader's reward of one step: +distance_reward * d^2, -capture_penalty on capture."""
+    return cfg.distance_reward * distance2.float() - cfg.capture_penalty * captured.float()
+
+
+class MarlActorCritic(nn.Module):
+    """The MARL actor (an evaders.marl MLP, saved alone) with a state-std Gaussian and a critic,
+    in the interface learning.ppo.PPO trains."""
+
+    is_recurrent = False
+
+    def __init__(self, actor: MarlActorConfig, critic_hidden: tuple[int, ...], init_std: float):
+        super().__init__()
+        self.config = actor
+        self.actor = actor.build()
+        self.critic_dim = actor.obs_dim + 2 * actor.buffer_steps + 1
+        self.critic_norm = EmpiricalNormalization(self.critic_dim)
+        self.critic = mlp(self.critic_dim, critic_hidden, 1)
+        self.log_std = nn.Parameter(torch.full((2,), math.log(init_std)))
+
+    @property
+    def actor_dim(self) -> int:
+        return self.config.obs_dim
+
+    @property
+    def std(self) -> Tensor:
+        return self.log_std.exp()
+
+    def actor_mean(self, actor_obs: Tensor, hidden=None, starts=None):
+        return self.actor(actor_obs), None
+
+    def value(self, critic_obs: Tensor) -> Tensor:
+        return self.critic(self.critic_norm(critic_obs)).squeeze(-1)
+
+
+class LearningMarlEvader(MarlEvader):
+    """A MarlEvader that explores: each step it commits squash(a), a ~ N(mu, std) around the
+    actor's raw output, and records the actor input, mu, a and log-prob of that step.
+
+    The noise of the next step is drawn ahead (`pending`), so plan() of an environment whose
+    buffer is not yet filled predicts exactly the command act() will commit."""
+
+    def __init__(self, model: MarlActorCritic):
+        super().__init__(actor=model.actor, config=model.config)
+        self.model = model
+
+    def bind(self, spec: WorldSpec) -> None:
+        super().bind(spec)
+        self.pending = torch.randn(
+            spec.num_envs, 2, generator=self.generator, device=spec.device, dtype=spec.dtype
+        )
+        self.centre, self.half = (self.high + self.low) / 2, (self.high - self.low) / 2
+        self.record: dict[str, Tensor] = {}
+
+    @torch.no_grad()
+    def _sample(self, obs: EvaderObs):
+        x = self.config.features_of(obs).float()
+        mu = self.actor(x)
+        a = mu + self.model.std * self.pending.float()
+        return x, mu, a
+
+    def command(self, obs: EvaderObs) -> Tensor:  # used by plan() for unfilled buffers
+        return self.squash(self._sample(obs)[2]).to(self.buffer.dtype)
+
+    def act(self, obs: EvaderObs) -> Tensor:
+        x, mu, a = self._sample(obs)
+        logp = gaussian_log_prob(a, mu, self.model.log_std.detach().expand_as(mu))
+        self.record = {"actor_obs": x, "mu": mu, "action": a, "log_prob": logp}
+        new = self.squash(a).to(self.buffer.dtype)
+        self._fill_fresh(obs, new)
+        now = self.buffer[:, self.head].clone()
+        self.buffer[:, self.head] = new
+        self.head = (self.head + 1) % self.config.buffer_steps
+        self.pending = torch.randn(
+            self.pending.shape, generator=self.generator, device=self.pending.device
+        ).to(self.pending.dtype)
+        return now
+
+    def critic_obs(self, obs: EvaderObs) -> Tensor:
+        """Actor features + the committed buffer (order due, in [-1, 1]) + (T - t) / T."""
+        b = self.config.buffer_steps
+        buf = (self.plan(obs, b) - self.centre) / self.half
+        ttg = (obs.time_to_go / obs.horizon_s).unsqueeze(-1)
+        return torch.cat((self.config.features_of(obs), buf.flatten(1), ttg), -1).float()
+
+
+class CurriculumPursuer(TeacherPursuer):
+    """The frozen teacher with its linear speed command scaled by speed / v_max."""
+
+    def __init__(self, policy, speed: float):
+        super().__init__(policy)
+        self.speed = speed
+
+    def act(self, obs) -> Tensor:
+        u = super().act(obs)
+        scale = torch.tensor([self.speed / self.world.pursuer.v_max, 1.0], device=u.device)
+        return u * scale.to(u.dtype)
+
+
+def greedy_eval(model: MarlActorCritic, teacher, tcfg, n_ics: int) -> tuple[float, float]:
+    """(capture rate, mean time-to-capture over the captured) of the full-speed teacher against
+    the greedy evader on the fixed evaluation ICs (learning.teacher.greedy_episodes)."""
+    ev = MarlEvader(actor=copy.deepcopy(model.actor), config=model.config)
+    out = greedy_episodes(teacher, tcfg, n_ics, ev)
+    cap = out["captured"]
+    return float(cap.mean()), float(np.nanmean(out["time_to_capture"])) if cap.any() else math.nan
+
+
+def train(
+    cfg: MarlConfig,
+    out: str | Path,
+    *,
+    progress: bool = True,
+    resume: bool = True,
+    stop_after: int | None = None,
+) -> dict:
+    """Train (or resume) and return {'evader': Path of evader.pt, 'history', 'checkpoint'}.
+
+    stop_after: return after this many iterations of *this* call without a final checkpoint,
+    as a kill would (for resume tests)."""
+    out = Path(out)
+    dev = torch.device(cfg.device)
+    ck_path, ev_path = out / "checkpoint.pt", out / "evader.pt"
+    teacher, tcfg = load_teacher(cfg.pursuer, "MarlConfig.pursuer")
+    teacher = teacher.to(dev)
+    tcfg = dataclasses.replace(tcfg, device=cfg.device)
+    with torch.random.fork_rng(devices=[]):  # the initial weights come from the seed alone
+        torch.manual_seed(cfg.seed)
+        model = MarlActorCritic(cfg.actor, cfg.critic_hidden, cfg.init_std).to(dev)
+    algo = PPO(model, cfg.ppo)
+    history: list[dict] = []
+    start, wall0 = 0, 0.0
+    if resume and ck_path.exists():
+        ck = checkpoints.load(ck_path, "marl", "checkpoint")
+        if ck["config"] != cfg.to_dict():
+            diff = [k for k in cfg.to_dict() if ck["config"].get(k) != cfg.to_dict()[k]]
+            raise ConfigError(
+                f"{ck_path} was made by a different config (fields: {', '.join(diff)}); "
+                "use another --out or remove it"
+            )
+        model.load_state_dict(ck["model"])
+        algo.optimizer.load_state_dict(ck["optimizer"])
+        algo.lr = float(ck["lr"])
+        start, history = int(ck["iteration"]), list(ck["history"])
+        wall0 = history[-1]["wall_s"] if history else 0.0
+        if ck.get("final"):
+            return {"evader": ev_path, "history": history, "checkpoint": ck_path}
+
+    n, T = cfg.num_envs, cfg.ppo.steps_per_env
+    storage = _to(RolloutStorage(T, n, model.actor_dim, model.critic_dim), dev)
+    t0 = time.perf_counter() - wall0
+    bar = curves.progress(cfg.iterations, start, "marl evader", progress)
+    env = None
+    done_here = 0
+    for it in range(start, cfg.iterations):
+        if it % cfg.checkpoint_every == 0 or env is None:
+            seg = segment_seed(cfg.seed, it // cfg.checkpoint_every)
+            learner = LearningMarlEvader(model)
+            env = PursuitEvasionEnv(tcfg.world(seg, n), learner)
+            pursuer = CurriculumPursuer(teacher, cfg.first_speed)
+            pursuer.bind(env.config)
+            obs = env.reset()
+            cpu_gen = torch.Generator().manual_seed(seg + 1)
+            starts = torch.ones(n, dtype=torch.bool, device=dev)
+            ep_ret = torch.zeros(n, device=dev)
+            whole = torch.zeros(n, dtype=torch.bool, device=dev)  # as in learning.teacher
+        speed = cfg.pursuer_speed(it)
+        pursuer.speed = speed
+
+        storage.clear()
+        storage.log_std = model.log_std.detach().clone()
+        ended, caught, returns = 0, 0, []
+        with torch.no_grad():
+            for _ in range(T):
+                co = learner.critic_obs(env.evader_obs())
+                model.critic_norm.update(co)
+                value = model.value(co)
+                obs, _, done, info = env.step(pursuer.act(obs))
+                done = done.clone()
+                r = evader_reward(info["distance2"], info["captured"], cfg)
+                rec = learner.record
+                storage.add(
+                    rec["actor_obs"], co, starts, rec["action"], rec["mu"],
+                    rec["log_prob"], value, r * cfg.reward_scale, done,
+                )  # fmt: skip
+                ep_ret += r
+                if done.any():
+                    counted = done & whole
+                    ended += int(counted.sum())
+                    caught += int((info["captured"] & counted).sum())
+                    returns.append(ep_ret[counted].clone())
+                    ep_ret[done] = 0.0
+                    whole |= done
+                    pursuer.reset(done.nonzero().squeeze(1))
+                starts = done
+            last_value = model.value(learner.critic_obs(env.evader_obs()))
+        storage.compute_returns(last_value, cfg.ppo.gamma, cfg.ppo.lam)
+        stats = algo.update(storage, cpu_gen)
+
+        row = {
+            "iteration": it + 1,
+            "env_steps": (it + 1) * n * T,
+            "wall_s": time.perf_counter() - t0,
+            "reward": float(torch.cat(returns).mean()) if ended else math.nan,
+            "capture_rate": caught / ended if ended else math.nan,
+            "episodes": ended,
+            "pursuer_speed": speed,
+            **stats,
+        }
+        if cfg.eval_every and ((it + 1) % cfg.eval_every == 0 or it + 1 == cfg.iterations):
+            row["eval_capture_rate"], row["eval_mean_ttc"] = greedy_eval(
+                model, teacher, tcfg, cfg.eval_ics
+            )
+        history.append(row)
+        bar.update(1)
+        cap = row.get("eval_capture_rate", row["capture_rate"])
+        bar.set_postfix(capture=f"{cap:.3f}", speed=f"{speed:.2f}")
+
+        done_here += 1
+        final = it + 1 == cfg.iterations or (
+            cfg.max_minutes > 0 and row["wall_s"] >= 60 * cfg.max_minutes
+        )
+        if stop_after is not None and done_here >= stop_after and not final:
+            bar.close()
+            return {"evader": None, "history": history, "checkpoint": None}
+        if (it + 1) % cfg.checkpoint_every == 0 or final:
+            save_actor(ev_path, model.actor, cfg.actor)
+            checkpoints.save(
+                ck_path,
+                "marl",
+                cfg.to_dict(),
+                model=model.state_dict(),
+                optimizer=algo.optimizer.state_dict(),
+                lr=algo.lr,
+                iteration=it + 1,
+                history=history,
+                final=final,
+            )
+            curves.write_csv(history, out / "curves.csv")
+        if final:
+            break
+    bar.close()
+    curves.write_csv(history, out / "curves.csv")
+    curves.plot_curves(
+        {"marl evader": history},
+        out / "curves.png",
+        ("reward", "capture_rate", "eval_capture_rate", "eval_mean_ttc", "pursuer_speed",
+         "value_loss", "action_std"),
+    )  # fmt: skip
+    return {"evader": ev_path, "history": history, "checkpoint": ck_path}
+
+
+def main(argv=None) -> int:
+    ap = OneLineParser(prog="python -m learning.marl", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--preset", default="quick")
+    ap.add_argument("--pursuer", required=True, help="teacher checkpoint (learning.teacher)")
+    add_run_arguments(ap)
+    args = ap.parse_args(argv)
+    over = dict(pursuer=str(args.pursuer), seed=args.seed, device=args.device)
+    over.update(overrides(args))
+    try:
+        if args.threads < 1:
+            raise ConfigError(f"--threads {args.threads} must be >= 1")
+        cfg = MarlConfig.from_preset(args.preset, **over)
+    except (ConfigError, TypeError) as e:
+        sys.stderr.write(f"{ap.prog}: error: {e}\n")
+        return 2
+    torch.set_num_threads(args.threads)
+    try:
+        res = train(cfg, args.out, progress=not args.no_progress)
+    except ConfigError as e:
+        sys.stderr.write(f"{ap.prog}: error: {e}\n")
+        return 2
+    last = res["history"][-1]
+    print(json.dumps({k: last[k] for k in last if isinstance(last[k], (int, float))}))
+    print(f"wrote {res['evader']} and {res['checkpoint']}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
