@@ -16,7 +16,10 @@ VARS = ("captured", "time_to_capture", "min_distance")
 
 def load(record: Mapping) -> xr.Dataset:
     with xr.open_dataset(Path(record["folder"]) / EVAL_FILE, engine="h5netcdf") as ds:
-        return ds.load()
+        ds = ds.load()
+    for v in ds.variables.values():
+        v.encoding = {}  # a file's string widths would truncate longer labels when combined
+    return ds
 
 
 def gather(

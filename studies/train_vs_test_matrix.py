@@ -13,8 +13,8 @@ the HJI game pursuer) and the oracles (HJI time-to-capture, clairvoyant bound).
 Every stage is cached under --cache by the hash of its config (studies.pipeline): a second run
 reuses everything, an interrupted one resumes. Writes to --out: matrix.nc (dims seed, pursuer,
 evader, ic), summary.csv / summary.md (capture rate, mean and median time-to-capture, 95 %
-bootstrap intervals over ICs and seeds), heatmaps.png (seed 0), capture_matrix.png, claims.md
-(C6) and command.txt.
+bootstrap intervals over ICs and seeds; the C6 measures at its end), heatmaps.png (seed 0),
+capture_matrix.png and command.txt.
 """
 
 from __future__ import annotations
@@ -135,8 +135,10 @@ def _ttc_filled(ds: xr.Dataset, p: str, e: str) -> np.ndarray:
 
 
 def _rank_corr(a: np.ndarray, b: np.ndarray) -> float:
-    ra = np.argsort(np.argsort(a)).astype(float)
-    rb = np.argsort(np.argsort(b)).astype(float)
+    """Spearman's rho (ties ranked by their mean; nan when either side is constant)."""
+    from scipy.stats import rankdata
+
+    ra, rb = rankdata(a), rankdata(b)
     return float(np.corrcoef(ra, rb)[0, 1]) if ra.std() > 0 and rb.std() > 0 else math.nan
 
 
@@ -209,7 +211,7 @@ def main(argv=None) -> int:
         [
             "# Train-vs-test matrix",
             "",
-            f"Preset `{args.preset}`, training seeds {list(ds.seed.values)}, "
+            f"Preset `{args.preset}`, training seeds {[int(s) for s in ds.seed.values]}, "
             f"{ds.sizes['ic']} initial conditions (seed 0). Intervals: 95 % bootstrap over "
             "ICs and seeds. Students: full = true state, partial = FOV 1.54 rad + Kalman "
             "filter; pure-pursuit-kf acts on the KF estimate. Heatmaps: seed "
