@@ -17,7 +17,8 @@ checkpoints in the same folder).
 Stages whose needs are done run at once, through any concurrent.futures-style executor: in this
 process (jobs=1), in local processes (jobs > 1, each with cpu_count // jobs torch threads), or on
 a Dask distributed cluster (scheduler=ADDRESS; its workers must see the same file system).
-One progress line per stage goes to stderr.
+At most `jobs` stages run at once (also on a Dask cluster), the longest chains of
+stages first. One progress line per stage goes to stderr.
 """
 
 from __future__ import annotations
@@ -92,6 +93,22 @@ def _check(stages: Iterable[Stage]) -> dict[str, Stage]:
             if need not in by_name:
                 raise PipelineError(f"stage {s.name!r} needs {need!r}, which is not in the plan")
     return by_name
+
+
+def _descendants(by_name: dict[str, Stage]) -> dict[str, int]:
+    """How many stages depend on each stage, directly or not."""
+    users: dict[str, set[str]] = {n: set() for n in by_name}
+    for s in by_name.values():
+        for need in s.needs.values():
+            users[need].add(s.name)
+    memo: dict[str, set[str]] = {}
+
+    def below(n: str) -> set[str]:
+        if n not in memo:
+            memo[n] = set(users[n]).union(*(below(u) for u in users[n]))
+        return memo[n]
+
+    return {n: len(below(n)) for n in by_name}
 
 
 def folder(root: str | os.PathLike, stage: Stage, key: str) -> Path:
@@ -218,6 +235,8 @@ def run(
             say(f"[{len(records)}/{total}] {n}: cached ({dirs[n]})")
 
     pending = [n for n in by_name if n not in records]
+    below = _descendants(by_name)
+    pending.sort(key=lambda n: -below[n])  # the longest chains first, so they finish soonest
     running: dict[cf.Future, str] = {}
     started: dict[str, float] = {}
     failed: list[str] = []
@@ -225,6 +244,8 @@ def run(
         while pending or running:
             ready = [n for n in pending if all(d in records for d in by_name[n].needs.values())]
             for n in ready if not failed else []:
+                if len(running) >= jobs:
+                    break  # submit no more than can run, so "started" means started
                 s = by_name[n]
                 inputs = {k: str(dirs[v]) for k, v in s.needs.items()}
                 say(f"[{len(records)}/{total}] {n}: started")

@@ -1,0 +1,96 @@
+"""The main job end to end on its smoke preset: the train-vs-test matrix and the distillation
+study share one pipeline cache; a second run trains nothing; the tables agree with the data."""
+
+from __future__ import annotations
+
+import csv
+
+import numpy as np
+import pytest
+import xarray as xr
+
+from studies import distillation, train_vs_test_matrix
+from studies.plan import REFERENCES, TEST_EVADERS
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    root = tmp_path_factory.mktemp("matrix")
+    mp = pytest.MonkeyPatch()
+    mp.setenv("HJREACH_CACHE", str(root / "hjreach"))
+    args = ["--preset", "smoke", "--cache", str(root / "cache")]
+    assert train_vs_test_matrix.main([*args, "--out", str(root / "matrix")]) == 0
+    yield root, args
+    mp.undo()
+
+
+def test_matrix_outputs_agree_with_the_dataset(smoke):
+    root, _ = smoke
+    out = root / "matrix"
+    for f in ("matrix.nc", "summary.csv", "summary.md", "heatmaps.png", "capture_matrix.png"):
+        assert (out / f).stat().st_size > 0, f
+    assert "studies.train_vs_test_matrix" in (out / "command.txt").read_text()
+    ds = xr.open_dataset(out / "matrix.nc")
+    students = [f"{m}-{e}" for e in ("random", "marl", "game") for m in ("full", "partial")]
+    assert list(ds.pursuer.values) == students + list(REFERENCES)
+    assert list(ds.evader.values) == list(TEST_EVADERS)
+    assert ds.captured.dims == ("seed", "pursuer", "evader", "ic")
+    rows = list(csv.DictReader(open(out / "summary.csv")))
+    assert len(rows) == len(students + list(REFERENCES)) * len(TEST_EVADERS)
+    for r in rows:
+        sel = ds.sel(pursuer=r["pursuer"], evader=r["evader"])
+        rate = float(sel.captured.mean())
+        assert float(r["capture_rate"]) == pytest.approx(rate)
+        assert float(r["capture_rate_lo"]) <= rate + 1e-12 <= float(r["capture_rate_hi"]) + 2e-12
+        t = sel.time_to_capture.values
+        if np.isfinite(t).any():
+            assert float(r["mean_ttc"]) == pytest.approx(np.nanmean(t))
+            assert 0 < np.nanmin(t) and np.nanmax(t) <= ds.attrs["horizon_s"] + 1e-9
+    # a captured episode has a time, an uncaptured one has none
+    assert (ds.captured == np.isfinite(ds.time_to_capture)).all()
+    # the clairvoyant bound is never above any pursuer's capture time on the same episode
+    cv = ds.clairvoyant_time.sel(evader=["random", "dubins"])
+    t = ds.time_to_capture.sel(evader=["random", "dubins"])
+    both = np.isfinite(cv) & np.isfinite(t)
+    assert bool(both.any()) and bool((cv <= t + 1e-6).where(both, True).all())
+
+
+def test_second_run_is_cached_and_distillation_reuses_it(smoke, capsys):
+    root, args = smoke
+    assert train_vs_test_matrix.main([*args, "--out", str(root / "matrix2")]) == 0
+    err = capsys.readouterr().err
+    assert "started" not in err and err.count(": cached") >= 18
+    a = xr.open_dataset(root / "matrix" / "matrix.nc")
+    b = xr.open_dataset(root / "matrix2" / "matrix.nc")
+    xr.testing.assert_identical(
+        a[["captured", "time_to_capture"]], b[["captured", "time_to_capture"]]
+    )
+
+    assert distillation.main([*args, "--out", str(root / "distil")]) == 0
+    err = capsys.readouterr().err
+    started = [line for line in err.splitlines() if line.endswith(": started")]
+    # only the PPO teachers' evaluations are new; students and the game reference are reused
+    assert sorted(s.split("] ")[1] for s in started) == [
+        "eval/teacher-marl/s0: started",
+        "eval/teacher-random/s0: started",
+    ]
+    view = xr.open_dataset(root / "distil" / "eval.nc")
+    assert list(view.pursuer.values) == ["full", "partial"]
+    assert list(view.evader.values) == ["random", "marl", "game"]
+    # the partial row is the matrix's partial students against their own evader
+    for e in ("random", "marl", "game"):
+        np.testing.assert_array_equal(
+            view.time_to_capture.sel(pursuer="partial", evader=e).values,
+            a.time_to_capture.sel(pursuer=f"partial-{e}", evader=e).values,
+        )
+    text = (root / "distil" / "summary.md").read_text()
+    assert "| C3 |" in text and "| C4 |" in text
+
+
+def test_bad_arguments_exit_2_with_one_line(tmp_path, capsys):
+    for bad in (["--preset", "huge"], ["--seeds", "x"], ["--jobs", "0"], ["--seeds", "1,1"]):
+        assert (
+            train_vs_test_matrix.main([*bad, "--out", str(tmp_path), "--cache", str(tmp_path)]) == 2
+        )
+        err = capsys.readouterr().err.strip()
+        assert err.count("\n") == 0 and "error" in err, err
