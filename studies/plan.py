@@ -120,5 +120,51 @@ class Plan:
         cfg = {"evaders": planned, "ics": self.p["ics"], **self._common()}
         return self._add(Stage("oracles", S + "oracles", cfg, {"tube": "tube"}))
 
+    def finetune(self, evader: str, seed: int, new_evader: str = "dubins") -> str:
+        """The partial student trained against `evader`, finetuned against `new_evader`."""
+        from learning.finetune import FinetuneConfig
+
+        name, over = self.p["finetune"]
+        values = values_of(FinetuneConfig, lp.FINETUNE, name, "FinetuneConfig", over)
+        values.update(seed=seed, evader=new_evader)
+        needs = {"tube": "tube", "student": self.student(evader, "partial", seed)}
+        if new_evader == "marl":
+            needs["marl"] = self.marl()
+        return self._add(
+            Stage(
+                f"finetune/{evader}-to-{new_evader}/s{seed}",
+                S + "finetune",
+                {"values": values, **self._common()},
+                needs,
+            )
+        )
+
+    def direct_ppo(self, seed: int, evader: str = "random") -> str:
+        from learning.direct_ppo import DirectPPOConfig
+
+        name, over = self.p["direct_ppo"]
+        values = values_of(DirectPPOConfig, lp.DIRECT_PPO, name, "DirectPPOConfig", over)
+        values.update(seed=seed, evader=evader)
+        needs = {"tube": "tube"}
+        if evader == "marl":
+            needs["marl"] = self.marl()
+        return self._add(
+            Stage(
+                f"direct_ppo/{evader}/s{seed}",
+                S + "direct_ppo",
+                {"values": values, **self._common()},
+                needs,
+            )
+        )
+
+    def eval_direct_ppo(self, seed: int, evader: str = "random", evaders=TEST_EVADERS) -> str:
+        spec = {"kind": "registry", "label": "direct-ppo", "name": "direct-ppo", "input": "direct"}
+        needs = {"direct": self.direct_ppo(seed, evader)}
+        return self._eval(f"eval/direct-ppo-{evader}/s{seed}", [spec], needs, evaders)
+
+    def eval_random_action(self, seed: int, evaders=TEST_EVADERS) -> str:
+        spec = {"kind": "registry", "label": "random-action", "name": "random-action", "seed": seed}
+        return self._eval(f"eval/random-action/s{seed}", [spec], {}, evaders)
+
     def all(self) -> list[Stage]:
         return list(self.stages.values())

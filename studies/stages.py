@@ -94,6 +94,10 @@ def pursuer_factory(spec: dict, config: dict, inputs: dict):
     from learning import pursuers
 
     params = dict(config.get("game", {}), progress=False) if spec["name"].startswith("game") else {}
+    if "input" in spec:  # a registry pursuer that loads a stage's checkpoint
+        params["checkpoint"] = str(inputs[spec["input"]] / "checkpoint.pt")
+    if "seed" in spec:
+        params["seed"] = spec["seed"]
     return label, lambda: pursuers.make(spec["name"], **params)
 
 
@@ -166,3 +170,24 @@ def values_of(cls, table: dict, preset: str, owner: str, overrides: dict) -> dic
     if unknown:
         raise ValueError(f"{owner} has no field(s) {', '.join(unknown)}")
     return d
+
+
+def finetune(config: dict, out: Path, inputs: dict) -> dict:
+    """A partial-observation student finetuned against a new evader (learning.finetune)."""
+    from learning.finetune import FinetuneConfig
+    from learning.finetune import finetune as run
+
+    values = dict(config["values"], student=str(inputs["student"] / "checkpoint.pt"))
+    values["evader_params"] = _evader_params(values["evader"], config, inputs)
+    res = run(FinetuneConfig(**values), out, progress=False)
+    return _last(res["history"])
+
+
+def direct_ppo(config: dict, out: Path, inputs: dict) -> dict:
+    """PPO on the partial observations alone, no teacher (learning.direct_ppo)."""
+    from learning.direct_ppo import DirectPPOConfig, train
+
+    values = dict(config["values"])
+    values["evader_params"] = _evader_params(values["evader"], config, inputs)
+    res = train(DirectPPOConfig(**values), out, progress=False)
+    return _last(res["history"])

@@ -85,6 +85,26 @@ def summarise(ds: xr.Dataset, n_boot: int = 1000) -> list[dict]:
     return rows
 
 
+def oracle_rows(ds: xr.Dataset, n_boot: int = 1000) -> list[dict]:
+    """Reference rows of the oracles: the HJI value's time-to-capture (the optimal pursuer
+    against the worst evader, listed under "game") and the clairvoyant bound per planned
+    evader; "capture rate" is the fraction of ICs the oracle captures within the horizon."""
+    rows = []
+    pairs = []
+    if "hji_time" in ds:
+        pairs.append(("oracle: HJI", "game", ds.hji_time.values))
+    if "clairvoyant_time" in ds:
+        for e in ds.clairvoyant_time.evader.values:
+            pairs.append(("oracle: clairvoyant", str(e), ds.clairvoyant_time.sel(evader=e).values))
+    for label, e, t in pairs:
+        t = np.asarray(t, float)[None, :]
+        row = {"pursuer": label, "evader": e, "seeds": 0}
+        for st in STATS:
+            row[st], row[st + "_lo"], row[st + "_hi"] = bootstrap(np.isfinite(t), t, st, n_boot)
+        rows.append(row)
+    return rows
+
+
 def write_csv(rows: Sequence[dict], path: str | os.PathLike) -> Path:
     path = Path(path)
     keys: list[str] = []

@@ -158,9 +158,10 @@ def c6(ds: xr.Dataset) -> list[str]:
                 continue
             tr, tg = _ttc_filled(ds, p, "random"), _ttc_filled(ds, p, "game")
             corr = [_rank_corr(tr[s], tg[s]) for s in range(tr.shape[0])]
-            found[p] = (tr.mean(), tg.mean(), float(np.nanmean(corr)))
+            rho = float(np.mean([c for c in corr if math.isfinite(c)] or [math.nan]))
+            found[p] = (tr.mean(), tg.mean(), rho)
             lines.append(
-                f"| {p} | {tr.mean():.2f} | {tg.mean():.2f} | {np.nanmean(corr):.2f} "
+                f"| {p} | {tr.mean():.2f} | {tg.mean():.2f} | {rho:.2f} "
                 f"(seeds: {', '.join(f'{c:.2f}' for c in corr)}) |"
             )
     g, r = found.get("partial-game"), found.get("partial-random")
@@ -199,7 +200,7 @@ def main(argv=None) -> int:
     )
     write_netcdf(ds, out / "matrix.nc")
     rows = tables.summarise(ds)
-    tables.write_csv(rows, out / "summary.csv")
+    tables.write_csv(rows + tables.oracle_rows(ds), out / "summary.csv")
     pursuers = [str(p) for p in ds.pursuer.values]
     evaders = [e for e in TEST_EVADERS if e in ds.evader.values]
     horizon = float(ds.attrs.get("horizon_s", 20.0))
@@ -217,7 +218,11 @@ def main(argv=None) -> int:
             "filter; pure-pursuit-kf acts on the KF estimate. Heatmaps: seed "
             f"{s0}.",
             "",
-            tables.markdown(rows),
+            tables.markdown(rows + tables.oracle_rows(ds)),
+            "",
+            "Oracle rows: the HJI value's time-to-capture of each IC (optimal pursuer vs the worst "
+            "evader) and the clairvoyant bound (minimum-time intercept of the evader's realised "
+            "path); their capture rate is the fraction of ICs they capture within 20 s.",
             "",
             "## C6",
             "",

@@ -13,19 +13,18 @@ from studies import distillation, train_vs_test_matrix
 from studies.plan import REFERENCES, TEST_EVADERS
 
 
-@pytest.fixture(scope="module")
-def smoke(tmp_path_factory):
-    root = tmp_path_factory.mktemp("matrix")
-    mp = pytest.MonkeyPatch()
-    mp.setenv("HJREACH_CACHE", str(root / "hjreach"))
-    args = ["--preset", "smoke", "--cache", str(root / "cache")]
-    assert train_vs_test_matrix.main([*args, "--out", str(root / "matrix")]) == 0
-    yield root, args
-    mp.undo()
+def test_smoke_pipeline_end_to_end(tmp_path, monkeypatch, capsys):
+    """One test, so pytest-xdist runs the pipeline once: the matrix, its cached rerun, and the
+    distillation study on the same cache."""
+    monkeypatch.setenv("HJREACH_CACHE", str(tmp_path / "hjreach"))
+    args = ["--preset", "smoke", "--cache", str(tmp_path / "cache")]
+    assert train_vs_test_matrix.main([*args, "--out", str(tmp_path / "matrix")]) == 0
+    capsys.readouterr()
+    check_matrix_outputs(tmp_path)
+    check_cached_rerun_and_distillation(tmp_path, args, capsys)
 
 
-def test_matrix_outputs_agree_with_the_dataset(smoke):
-    root, _ = smoke
+def check_matrix_outputs(root):
     out = root / "matrix"
     for f in ("matrix.nc", "summary.csv", "summary.md", "heatmaps.png", "capture_matrix.png"):
         assert (out / f).stat().st_size > 0, f
@@ -36,6 +35,7 @@ def test_matrix_outputs_agree_with_the_dataset(smoke):
     assert list(ds.evader.values) == list(TEST_EVADERS)
     assert ds.captured.dims == ("seed", "pursuer", "evader", "ic")
     rows = list(csv.DictReader(open(out / "summary.csv")))
+    rows = [r for r in rows if not r["pursuer"].startswith("oracle")]
     assert len(rows) == len(students + list(REFERENCES)) * len(TEST_EVADERS)
     for r in rows:
         sel = ds.sel(pursuer=r["pursuer"], evader=r["evader"])
@@ -55,8 +55,7 @@ def test_matrix_outputs_agree_with_the_dataset(smoke):
     assert bool(both.any()) and bool((cv <= t + 1e-6).where(both, True).all())
 
 
-def test_second_run_is_cached_and_distillation_reuses_it(smoke, capsys):
-    root, args = smoke
+def check_cached_rerun_and_distillation(root, args, capsys):
     assert train_vs_test_matrix.main([*args, "--out", str(root / "matrix2")]) == 0
     err = capsys.readouterr().err
     assert "started" not in err and err.count(": cached") >= 18

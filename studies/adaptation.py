@@ -1,0 +1,195 @@
+"""Adaptation (paper claim C5): each partial-observation student finetuned against the
+out-of-distribution Dubins evader, its capture frequency against finetuning wall-clock and
+environment steps.
+
+    python -m studies.adaptation [--preset default|smoke|paper] [--jobs N] [--scheduler ADDR]
+        [--seeds 0,1,2] [--out results/adaptation] [--cache cache/studies]
+
+pi_rand and pi_marl finetune their encoder on latent supervision (their teacher's E* of the
+Dubins evader's privileged future), pi_game (no latent) on the game pursuer's actions
+(learning.finetune). The students come from the shared pipeline (studies.plan), so they are the
+ones the train-vs-test matrix evaluates. Writes curves.png, curves_<student>_s<seed>.csv,
+summary.md (C5) and command.txt to --out.
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from evaders.checks import ConfigError  # noqa: E402
+from learning import curves  # noqa: E402
+from learning.cli import OneLineParser  # noqa: E402
+from studies import pipeline, tables  # noqa: E402
+from studies.plan import TRAIN_EVADERS, Plan  # noqa: E402
+from studies.train_vs_test_matrix import (  # noqa: E402
+    add_pipeline_arguments,
+    resolve_preset,
+    run_pipeline,
+)
+
+PROG = "python -m studies.adaptation"
+NEW_EVADER = "dubins"
+BUDGET_S = 300.0  # the paper's "within 5 minutes"
+COLOURS = {"random": "tab:blue", "marl": "tab:green", "game": "tab:red"}
+
+
+def history(record: dict) -> list[dict]:
+    return curves.read_csv(Path(record["folder"]) / "curves.csv")
+
+
+def evaluated(rows: list[dict]) -> list[dict]:
+    return [r for r in rows if math.isfinite(r.get("eval_capture_rate", math.nan))]
+
+
+def at_budget(rows: list[dict], budget_s: float) -> float:
+    """The capture frequency of the last evaluation within budget_s of finetuning."""
+    within = [r for r in evaluated(rows) if r["wall_s"] <= budget_s]
+    return within[-1]["eval_capture_rate"] if within else math.nan
+
+
+def plot(runs: dict[str, dict[int, list[dict]]], path: Path) -> None:
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
+    for ax, x, label in (
+        (axes[0], "wall_s", "finetuning wall-clock [s]"),
+        (axes[1], "env_steps", "finetuning env steps"),
+    ):
+        for ev, by_seed in runs.items():
+            for k, (_seed, rows) in enumerate(sorted(by_seed.items())):
+                rows = evaluated(rows)
+                ax.plot(
+                    [r[x] for r in rows],
+                    [r["eval_capture_rate"] for r in rows],
+                    color=COLOURS.get(ev),
+                    alpha=0.9 if k == 0 else 0.45,
+                    marker="o",
+                    ms=3,
+                    label=f"pi_{ev} (seeds {', '.join(map(str, sorted(by_seed)))})"
+                    if k == 0
+                    else None,
+                )
+        if x == "wall_s":
+            ax.axvline(BUDGET_S, color="0.5", ls="--", lw=0.8)
+        ax.set_xlabel(label)
+        ax.set_ylabel(f"capture frequency vs {NEW_EVADER}")
+        ax.set_ylim(-0.02, 1.02)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"Partial-observation students finetuned against the {NEW_EVADER} evader")
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def claims(runs: dict[str, dict[int, list[dict]]]) -> list[str]:
+    def ci(xs):
+        xs = np.asarray([x for x in xs if math.isfinite(x)], float)
+        if xs.size == 0:
+            return (math.nan, math.nan, math.nan)
+        if xs.size == 1:
+            return (float(xs[0]), math.nan, math.nan)
+        draws = np.random.default_rng(0).choice(xs, (2000, xs.size)).mean(1)
+        lo, hi = np.percentile(draws, [2.5, 97.5])
+        return float(xs.mean()), float(lo), float(hi)
+
+    before, budget, final, gain = {}, {}, {}, {}
+    lines = [
+        "| student | supervision | capture before | after <= 5 min | after the whole run | "
+        "gain (after 5 min - before) | x before |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for ev, by_seed in runs.items():
+        b = [evaluated(r)[0]["eval_capture_rate"] for r in by_seed.values()]
+        a5 = [at_budget(r, BUDGET_S) for r in by_seed.values()]
+        af = [evaluated(r)[-1]["eval_capture_rate"] for r in by_seed.values()]
+        before[ev], budget[ev], final[ev] = ci(b), ci(a5), ci(af)
+        gain[ev] = ci([y - x for x, y in zip(b, a5, strict=True)])
+        ratio = budget[ev][0] / before[ev][0] if before[ev][0] > 0 else math.inf
+        sup = "action" if ev == "game" else "latent"
+        lines.append(
+            f"| pi_{ev} | {sup} | {tables.fmt(before[ev], 3)} | {tables.fmt(budget[ev], 3)} | "
+            f"{tables.fmt(final[ev], 3)} | {tables.fmt(gain[ev], 3)} | {ratio:.2f} |"
+        )
+    r, m, g = (k in runs for k in ("random", "marl", "game"))
+    rows = []
+    if r:
+        x = budget["random"][0] / before["random"][0] if before["random"][0] > 0 else math.inf
+        rows.append(
+            "| C5 pi_rand | triples its capture frequency within 5 minutes | "
+            f"{before['random'][0]:.3f} -> {budget['random'][0]:.3f} (x{x:.2f}) | "
+            f"{'yes' if x >= 3 else ('partly: improves, less than 3x' if x > 1 else 'no')} |"
+        )
+    if r and m:
+        starts = before["marl"][0] > before["random"][0]
+        slower = gain["marl"][0] < gain["random"][0]
+        rows.append(
+            "| C5 pi_marl | starts better than pi_rand, improves slower | before "
+            f"{before['marl'][0]:.3f} vs {before['random'][0]:.3f}; gain {gain['marl'][0]:+.3f} "
+            f"vs {gain['random'][0]:+.3f} | "
+            f"{'yes' if starts and slower else ('partly' if starts or slower else 'no')} |"
+        )
+    if g:
+        fails = not (gain["game"][1] > 0) and gain["game"][0] < 0.1
+        rows.append(
+            "| C5 pi_game | fails to adapt | gain "
+            f"{tables.fmt(gain['game'], 3)} | {'yes' if fails else 'no'} |"
+        )
+    return [
+        *lines,
+        "",
+        "Intervals: 95 % bootstrap over seeds. Wall-clock is this run's, on a shared 2-core CPU "
+        "(stages run two at a time), evaluations excluded where learning.finetune excludes them.",
+        "",
+        "| claim | paper | measured | holds |",
+        "|---|---|---|---|",
+        *rows,
+    ]
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ap = OneLineParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    add_pipeline_arguments(ap, "results/adaptation")
+    args = ap.parse_args(argv)
+    try:
+        plan = Plan(resolve_preset(args))
+        names = {
+            ev: {s: plan.finetune(ev, s, NEW_EVADER) for s in plan.p["seeds"]}
+            for ev in TRAIN_EVADERS
+        }
+        records = run_pipeline(plan, args)
+    except (ConfigError, pipeline.PipelineError) as e:
+        sys.stderr.write(f"{PROG}: error: {e}\n")
+        return 2
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    runs = {ev: {s: history(records[n]) for s, n in by.items()} for ev, by in names.items()}
+    for ev, by in runs.items():
+        for s, rows in by.items():
+            curves.write_csv(rows, out / f"curves_pi_{ev}_s{s}.csv")
+    plot(runs, out / "curves.png")
+    text = "\n".join(
+        [
+            f"# Adaptation to the {NEW_EVADER} evader",
+            "",
+            f"Preset `{args.preset}`, seeds {plan.p['seeds']}; capture frequency on "
+            f"{plan.p['ics']} fixed ICs vs {NEW_EVADER}, partial observation (FOV 1.54 rad + KF).",
+            "",
+            *claims(runs),
+            "",
+        ]
+    )
+    (out / "summary.md").write_text(text)
+    (out / "command.txt").write_text(" ".join(["python -m studies.adaptation", *argv]) + "\n")
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

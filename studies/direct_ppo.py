@@ -1,0 +1,120 @@
+"""Direct PPO on partial observations (paper claim C7: it "never beat random"): PPO whose actor
+and critic see only the Kalman filter's mean and covariance under the limited field of view (no
+teacher, no privileged future), against the random evader, next to a random-action pursuer and
+the distilled partial-observation student pi_rand.
+
+    python -m studies.direct_ppo [--preset default|smoke|paper] [--jobs N] [--scheduler ADDR]
+        [--seeds 0,1,2] [--out results/direct_ppo] [--cache cache/studies]
+
+Shares the pipeline (and its cache) with the other studies. Writes eval.nc (dims seed, pursuer,
+evader, ic), summary.md / summary.csv (C7), curves.png (direct PPO's training curves) and
+command.txt to --out.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from evaders.checks import ConfigError
+from learning import curves
+from learning.cli import OneLineParser
+from learning.evaluate import write_netcdf
+from studies import collect, pipeline, tables
+from studies.plan import Plan, student_label
+from studies.train_vs_test_matrix import add_pipeline_arguments, resolve_preset, run_pipeline
+
+PROG = "python -m studies.direct_ppo"
+EVADER = "random"
+EVADERS = ("random", "dubins")
+
+
+def claims(ds) -> list[str]:
+    student = student_label(EVADER, "partial")
+    cap = {p: ds.captured.sel(pursuer=p, evader=EVADER).values for p in ds.pursuer.values}
+    t = {p: ds.time_to_capture.sel(pursuer=p, evader=EVADER).values for p in ds.pursuer.values}
+    rate = lambda c: float(c.mean())  # noqa: E731
+    diff = lambda a, b: float(a.mean() - b.mean())  # noqa: E731
+    d_rand = tables.resample(
+        diff, cap["direct-ppo"].astype(float), cap["random-action"].astype(float)
+    )
+    beats = d_rand[1] > 0
+    lines = [
+        "| pursuer | capture rate vs random | mean t [s] (captured) |",
+        "|---|---|---|",
+    ]
+    for p in ("direct-ppo", "random-action", student):
+        mean_t = float(np.nanmean(t[p])) if np.isfinite(t[p]).any() else float("nan")
+        lines.append(
+            f"| {p} | {tables.fmt(tables.resample(rate, cap[p].astype(float)), 3)} | {mean_t:.2f} |"
+        )
+    return [
+        *lines,
+        "",
+        "| claim | paper | measured | holds |",
+        "|---|---|---|---|",
+        "| C7 | PPO directly on partial observations never beats random | direct PPO - "
+        f"random-action capture rate: {tables.fmt(d_rand, 3)}; the distilled student: "
+        f"{rate(cap[student].astype(float)):.3f} | "
+        f"{'no: direct PPO beats the random-action pursuer' if beats else 'yes'} |",
+    ]
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ap = OneLineParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    add_pipeline_arguments(ap, "results/direct_ppo")
+    args = ap.parse_args(argv)
+    try:
+        plan = Plan(resolve_preset(args))
+        seeds = plan.p["seeds"]
+        per_seed = {
+            s: [
+                plan.eval_direct_ppo(s, EVADER, EVADERS),
+                plan.eval_random_action(s, EVADERS),
+                plan.eval_student(EVADER, "partial", s),
+            ]
+            for s in seeds
+        }
+        records = run_pipeline(plan, args)
+    except (ConfigError, pipeline.PipelineError) as e:
+        sys.stderr.write(f"{PROG}: error: {e}\n")
+        return 2
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    ds = collect.gather(records, per_seed).sel(evader=list(EVADERS))
+    write_netcdf(ds, out / "eval.nc")
+    rows = tables.summarise(ds)
+    tables.write_csv(rows, out / "summary.csv")
+    histories = {
+        f"direct PPO s{s}": curves.read_csv(
+            Path(records[plan.direct_ppo(s, EVADER)]["folder"]) / "curves.csv"
+        )
+        for s in seeds
+    }
+    curves.plot_curves(
+        histories, out / "curves.png", ("reward", "capture_rate", "eval_capture_rate")
+    )
+    text = "\n".join(
+        [
+            "# Direct PPO on partial observations",
+            "",
+            f"Preset `{args.preset}`, seeds {seeds}, {ds.sizes['ic']} ICs; every pursuer acts on "
+            "the FOV camera (1.54 rad) + Kalman filter; trained against the random evader.",
+            "",
+            tables.markdown(rows),
+            "",
+            *claims(ds),
+            "",
+        ]
+    )
+    (out / "summary.md").write_text(text)
+    (out / "command.txt").write_text(" ".join(["python -m studies.direct_ppo", *argv]) + "\n")
+    print(text)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
