@@ -103,19 +103,32 @@ class ActorCritic(nn.Module):
     critic is the same for all three so the ablation compares actors only.
     """
 
-    def __init__(self, arch: str, future_steps: int, config: NetConfig):
+    def __init__(
+        self,
+        arch: str,
+        future_steps: int,
+        config: NetConfig,
+        obs_dim: int | None = None,
+        critic_dim: int | None = None,
+    ):
+        """obs_dim / critic_dim: other per-step actor / critic inputs than the true relative
+        state and the privileged critic's (learning.direct_ppo: partial observations); the
+        lookback actor still gets the previous action appended."""
         super().__init__()
         self.arch = check_choice("ActorCritic", "arch", arch, ARCHS)
         self.config = config
         self.future_dim = REL_DIM * future_steps
         if arch == "lookahead" and future_steps < 1:
             raise ConfigError("lookahead needs WorldConfig.future_steps >= 1")
+        if arch == "lookahead" and obs_dim is not None:
+            raise ConfigError("ActorCritic.obs_dim is for the reactive and lookback actors")
+        base = REL_DIM if obs_dim is None else obs_dim
         self.actor_dim = {
-            "reactive": REL_DIM,
+            "reactive": base,
             "lookahead": REL_DIM + self.future_dim,
-            "lookback": REL_DIM + ACTION_DIM,
+            "lookback": base + ACTION_DIM,
         }[arch]
-        self.critic_dim = REL_DIM + self.future_dim + 1
+        self.critic_dim = REL_DIM + self.future_dim + 1 if critic_dim is None else critic_dim
         self.actor_norm = EmpiricalNormalization(self.actor_dim, config.obs_norm)
         self.critic_norm = EmpiricalNormalization(self.critic_dim, config.obs_norm)
         self.encoder = None
@@ -127,7 +140,7 @@ class ActorCritic(nn.Module):
             self.lstm = nn.LSTM(self.actor_dim, config.lstm_hidden)
             self.actor = mlp(config.lstm_hidden, config.actor_hidden, ACTION_DIM)
         else:
-            self.actor = mlp(REL_DIM, config.actor_hidden, ACTION_DIM)
+            self.actor = mlp(base, config.actor_hidden, ACTION_DIM)
         self.critic = mlp(self.critic_dim, config.critic_hidden, 1)
         self.log_std = nn.Parameter(torch.full((ACTION_DIM,), math.log(config.init_std)))
         # small last layer: the initial policy is near the centre of the box with std 0.5

@@ -74,6 +74,57 @@ STUDENT = {
     ),
 }
 
+# finetuning a student on a new evader (learning.finetune); quick: about 3 min on 2 CPU cores
+FINETUNE = {
+    "smoke": dict(
+        num_envs=16, iterations=4, chunk_steps=10, checkpoint_every=2, eval_every=2, eval_ics=50
+    ),
+    "quick": dict(
+        num_envs=256,
+        iterations=200,
+        chunk_steps=20,
+        checkpoint_every=50,
+        eval_every=10,
+        eval_ics=500,
+    ),
+    "paper": dict(
+        num_envs=1024,
+        iterations=200,
+        chunk_steps=10,
+        checkpoint_every=20,
+        eval_every=5,
+        eval_ics=500,
+    ),
+}
+
+# PPO directly on partial observations (learning.direct_ppo); quick: about 3 min on 2 CPU cores
+DIRECT_PPO = {
+    "smoke": dict(
+        num_envs=64,
+        iterations=4,
+        checkpoint_every=2,
+        eval_every=2,
+        eval_ics=50,
+        net=dict(actor_hidden=(32, 32), critic_hidden=(32, 32), lstm_hidden=32),
+    ),
+    "quick": dict(
+        num_envs=1024,
+        iterations=200,
+        checkpoint_every=25,
+        eval_every=20,
+        eval_ics=500,
+        net=dict(actor_hidden=(128, 128), critic_hidden=(128, 128), lstm_hidden=64),
+    ),
+    "paper": dict(
+        num_envs=4096,
+        iterations=4001,
+        checkpoint_every=100,
+        eval_every=100,
+        eval_ics=500,
+        net=dict(actor_hidden=(512, 256, 128), critic_hidden=(512, 256, 128), lstm_hidden=256),
+    ),
+}
+
 
 def preset(table: dict, name: str, owner: str) -> dict:
     if name not in table:

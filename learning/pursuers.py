@@ -16,7 +16,7 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from evaders.checks import check_choice, check_number
+from evaders.checks import check_choice, check_int, check_number
 from evaders.registry import Registry
 
 PURSUERS = Registry("pursuer")
@@ -109,6 +109,35 @@ class GamePursuer(Pursuer):
         return torch.where(inside, u, self._fallback.act(obs))
 
 
+class RandomAction(Pursuer):
+    """Uniform random commands within the pursuer's [v, w] bounds, independent every step and
+    environment; seeded, and reseeded on bind, so every evaluation run draws the same
+    sequence (the reference that PPO on partial observations is compared with, SPEC C7)."""
+
+    def __init__(self, seed: int = 0):
+        check_int("RandomAction", "seed", seed, 0)
+        self.seed = seed
+
+    def bind(self, config) -> None:
+        super().bind(config)
+        lim = config.pursuer
+        kw = dict(device=config.device, dtype=torch.float64)
+        self.lo = torch.tensor([lim.v[0], lim.w[0]], **kw)
+        self.span = torch.tensor([lim.v[1], lim.w[1]], **kw) - self.lo
+        self.generator = torch.Generator(device=config.device).manual_seed(self.seed)
+
+    def act(self, obs) -> Tensor:
+        n = obs.rel.shape[0]
+        r = torch.rand(n, 2, generator=self.generator, device=self.lo.device, dtype=self.lo.dtype)
+        return (self.lo + self.span * r).to(obs.rel.dtype)
+
+
+def _direct_ppo(**params):
+    from learning.direct_ppo import DirectPPOPursuer
+
+    return DirectPPOPursuer.load(**params)
+
+
 def register(name: str, factory, *, overwrite: bool = False) -> None:
     PURSUERS.register(name, factory, overwrite=overwrite)
 
@@ -125,3 +154,5 @@ register("pure-pursuit", PurePursuit)
 register("pure-pursuit-kf", lambda **kw: PurePursuit(source="estimate", **kw))
 register("game", GamePursuer)
 register("game-kf", lambda **kw: GamePursuer(source="estimate", **kw))
+register("random-action", RandomAction)
+register("direct-ppo", _direct_ppo)  # params: checkpoint=<learning.direct_ppo checkpoint.pt>

@@ -202,6 +202,87 @@ class TeacherLabels:
         return self.scale.to_action(u.float()), None
 
 
+class DaggerRollout:
+    """The world of one segment and the rollout state carried across its chunks: the LSTM
+    state, the previous action and the episode-start flags of every environment. Built from
+    the segment's world (its seed also seeds the beta draws)."""
+
+    def __init__(self, student: Student, labels: TeacherLabels, world: WorldConfig, evader,
+                 sensing: SensingConfig | None, evader_params: dict | None = None,
+                 update_norm: bool = True):  # fmt: skip
+        dev = torch.device(world.device)
+        n = world.num_envs
+        self.student, self.labels, self.update_norm = student, labels, update_norm
+        self.env = PursuitEvasionEnv(world, evader, sensing=sensing, **(evader_params or {}))
+        labels.bind(world)
+        self.scale = ActionScale(world.pursuer, device=dev)
+        self.obs = self.env.reset()
+        self.gen = torch.Generator(device=dev).manual_seed(world.seed)
+        self.hidden = student.init_hidden(n, dev)
+        self.prev = torch.zeros(n, 2, device=dev)
+        self.starts = torch.ones(n, dtype=torch.bool, device=dev)
+        # the first episode of each env after a segment's reset runs on a staggered clock (cut
+        # short); only episodes begun by an ordinary reset enter the statistics
+        self.whole = torch.zeros(n, dtype=torch.bool, device=dev)
+
+    @torch.no_grad()
+    def chunk(self, steps: int, beta: float = 0.0) -> dict:
+        """Roll `steps` steps (the executed action is the teacher's with probability beta, else
+        the student's) -> the chunk's inputs, episode starts, teacher labels (T, N, ...), the
+        LSTM state it began with (h0) and the whole episodes that ended / were captures."""
+        student, labels, env, mode = self.student, self.labels, self.env, self.student.mode
+        obs, hidden, prev, starts = self.obs, self.hidden, self.prev, self.starts
+        n = prev.shape[0]
+        h0 = tuple(h.clone() for h in hidden)
+        inputs, start_flags, a_teacher, z_teacher = [], [], [], []
+        ended = caught = 0
+        for _ in range(steps):
+            inp = torch.cat((student_obs(mode, obs), prev), -1)
+            if self.update_norm:
+                student.norm.update(inp)
+            _, a_s, hidden = student.step(inp, hidden, starts)
+            a_t, z_t = labels(obs)
+            inputs.append(inp)
+            start_flags.append(starts)
+            a_teacher.append(a_t.clone())
+            z_teacher.append(None if z_t is None else z_t.clone())
+            a = a_s.clamp(-1.0, 1.0)
+            if beta > 0:
+                pick = torch.rand(n, generator=self.gen, device=prev.device) < beta
+                a = torch.where(pick.unsqueeze(-1), a_t, a)
+            obs, _, done, info = env.step(self.scale.to_command(a).to(env.dtype))
+            done = done.clone()
+            if done.any():
+                counted = done & self.whole
+                ended += int(counted.sum())
+                caught += int((info["captured"] & counted).sum())
+                labels.pursuer.reset(done)
+                self.whole |= done
+            prev = a * (~done).unsqueeze(-1)
+            starts = done
+        self.obs, self.hidden, self.prev, self.starts = obs, hidden, prev, starts
+        return {
+            "inputs": torch.stack(inputs),
+            "starts": torch.stack(start_flags),
+            "h0": h0,
+            "a_teacher": torch.stack(a_teacher),
+            "z_teacher": None if z_teacher[0] is None else torch.stack(z_teacher),
+            "ended": ended,
+            "caught": caught,
+        }
+
+
+def dagger_losses(student: Student, chunk: dict) -> tuple[Tensor, Tensor]:
+    """One truncated-BPTT replay of the chunk from its h0 -> (action MSE, latent MSE); the
+    latent loss is 0 for teachers without a latent."""
+    z_hat, a_hat = student.sequence(chunk["inputs"], chunk["h0"], chunk["starts"])
+    action_loss = (a_hat - chunk["a_teacher"]).square().mean()
+    latent_loss = torch.zeros(())
+    if chunk["z_teacher"] is not None:
+        latent_loss = (z_hat - chunk["z_teacher"]).square().mean()
+    return action_loss, latent_loss
+
+
 class StudentPursuer(Pursuer):
     """A trained student as a pursuer for learning.evaluate (greedy, clipped mean); partial
     students act on the Kalman estimate, so evaluate them with sensing."""
@@ -292,59 +373,23 @@ def train(
     n, T = cfg.num_envs, cfg.chunk_steps
     t0 = time.perf_counter() - wall0
     bar = curves.progress(cfg.iterations, start, f"student {cfg.mode} vs {cfg.evader}", progress)
-    env = None
+    roll = None
     done_here = 0
     for it in range(start, cfg.iterations):
-        if it % cfg.checkpoint_every == 0 or env is None:
+        if it % cfg.checkpoint_every == 0 or roll is None:
             seg = segment_seed(cfg.seed, it // cfg.checkpoint_every)
-            world = cfg.world(seg)
-            env = PursuitEvasionEnv(world, cfg.evader, sensing=cfg.sensing(), **cfg.evader_params)
-            labels.bind(world)
-            scale = ActionScale(world.pursuer, device=dev)
-            obs = env.reset()
-            gen = torch.Generator(device=dev).manual_seed(seg)
-            hidden = student.init_hidden(n, dev)
-            prev = torch.zeros(n, 2, device=dev)
-            starts = torch.ones(n, dtype=torch.bool, device=dev)
-            whole = torch.zeros(n, dtype=torch.bool, device=dev)  # see learning.teacher
+            roll = DaggerRollout(
+                student, labels, cfg.world(seg), cfg.evader, cfg.sensing(), cfg.evader_params
+            )
         for g in opt.param_groups:
             g["lr"] = cfg.lr_at(it)
         beta = cfg.beta(it)
 
-        h0 = tuple(h.clone() for h in hidden)
-        inputs, start_flags, a_teacher, z_teacher = [], [], [], []
-        ended = caught = 0
-        with torch.no_grad():
-            for _ in range(T):
-                inp = torch.cat((student_obs(cfg.mode, obs), prev), -1)
-                student.norm.update(inp)
-                _, a_s, hidden = student.step(inp, hidden, starts)
-                a_t, z_t = labels(obs)
-                inputs.append(inp)
-                start_flags.append(starts)
-                a_teacher.append(a_t.clone())
-                z_teacher.append(None if z_t is None else z_t.clone())
-                a = a_s.clamp(-1.0, 1.0)
-                if beta > 0:
-                    pick = torch.rand(n, generator=gen, device=dev) < beta
-                    a = torch.where(pick.unsqueeze(-1), a_t, a)
-                obs, _, done, info = env.step(scale.to_command(a).to(env.dtype))
-                done = done.clone()
-                if done.any():
-                    counted = done & whole
-                    ended += int(counted.sum())
-                    caught += int((info["captured"] & counted).sum())
-                    labels.pursuer.reset(done)
-                    whole |= done
-                prev = a * (~done).unsqueeze(-1)
-                starts = done
-
-        z_hat, a_hat = student.sequence(torch.stack(inputs), h0, torch.stack(start_flags))
-        action_loss = (a_hat - torch.stack(a_teacher)).square().mean()
+        chunk = roll.chunk(T, beta)
+        ended, caught = chunk["ended"], chunk["caught"]
+        action_loss, latent_loss = dagger_losses(student, chunk)
         loss = action_loss
-        latent_loss = torch.zeros(())
         if labels.has_latent:
-            latent_loss = (z_hat - torch.stack(z_teacher)).square().mean()
             loss = loss + cfg.latent_coef * latent_loss
         opt.zero_grad(set_to_none=True)
         loss.backward()

@@ -36,6 +36,7 @@ from learning.features import ActionScale, future_features, rel_features
 from learning.networks import ARCHS, ActorCritic, NetConfig
 from learning.ppo import PPO, PPOConfig, gaussian_log_prob
 from learning.pursuers import Pursuer
+from learning.sensing import SensingConfig
 from learning.storage import RolloutStorage
 
 
@@ -139,7 +140,7 @@ class TeacherObs:
             return torch.cat((rel, prev_action), -1)
         return rel
 
-    def critic(self, obs) -> Tensor:
+    def critic(self, obs, prev_action: Tensor | None = None) -> Tensor:
         ttg = (obs.time_to_go / self.horizon_s).unsqueeze(-1).to(obs.rel.dtype)
         return torch.cat((rel_features(obs.rel), future_features(obs.future), ttg), -1)
 
@@ -240,17 +241,60 @@ def train(
     stop_after: return after this many iterations of *this* call without a final checkpoint,
     as a kill would (for resume tests). probe: f(policy) -> dict of numbers added to the row
     at each evaluation (default: greedy capture rate and mean time-to-capture on the ICs)."""
-    out = Path(out)
     dev = torch.device(cfg.device)
-    ck_path = out / "checkpoint.pt"
     with torch.random.fork_rng(devices=[]):  # the initial weights come from the seed alone
         torch.manual_seed(cfg.seed)
         policy = ActorCritic(cfg.arch, cfg.future_steps, cfg.net).to(dev)
+    horizon_s = cfg.world(0).horizon_s
+
+    def evaluate(policy):
+        if probe is not None:
+            return probe(policy)
+        cap, ttc = greedy_eval(policy, cfg, cfg.eval_ics)
+        return {"eval_capture_rate": cap, "eval_mean_ttc": ttc}
+
+    return run_ppo(
+        cfg,
+        out,
+        policy,
+        TeacherObs(cfg.arch, horizon_s),
+        kind="teacher",
+        label=f"{cfg.arch} vs {cfg.evader}",
+        evaluate=evaluate,
+        progress=progress,
+        resume=resume,
+        stop_after=stop_after,
+    )
+
+
+def run_ppo(
+    cfg,
+    out: str | Path,
+    policy: ActorCritic,
+    build,
+    *,
+    kind: str,
+    label: str,
+    evaluate,
+    sensing: SensingConfig | None = None,
+    progress: bool = True,
+    resume: bool = True,
+    stop_after: int | None = None,
+) -> dict:
+    """The PPO loop of train, shared with learning.direct_ppo. cfg: a config with the run
+    fields of TeacherConfig (seed, num_envs, iterations, checkpoint_every, eval_every,
+    max_minutes, reward_scale, device, evader, evader_params, ppo, world(seed), to_dict());
+    build: actor(obs, prev_action) and critic(obs, prev_action) inputs from the Observation;
+    evaluate: f(policy) -> dict of numbers added to the row at each evaluation; sensing: the
+    world's camera and filter (None: true state only). Checkpoints are of `kind`."""
+    out = Path(out)
+    dev = torch.device(cfg.device)
+    ck_path = out / "checkpoint.pt"
     algo = PPO(policy, cfg.ppo)
     history: list[dict] = []
     start, wall0 = 0, 0.0
     if resume and ck_path.exists():
-        ck = checkpoints.load(ck_path, "teacher", "checkpoint")
+        ck = checkpoints.load(ck_path, kind, "checkpoint")
         if ck["config"] != cfg.to_dict():
             diff = [k for k in cfg.to_dict() if ck["config"].get(k) != cfg.to_dict()[k]]
             raise ConfigError(
@@ -266,19 +310,20 @@ def train(
             return {"policy": policy.eval(), "history": history, "checkpoint": ck_path}
 
     ppo, n, T = cfg.ppo, cfg.num_envs, cfg.ppo.steps_per_env
-    build = TeacherObs(cfg.arch, cfg.world(0).horizon_s)
     storage = RolloutStorage(T, n, policy.actor_dim, policy.critic_dim)
     storage = _to(storage, dev)
     scale = ActionScale(cfg.world(0).pursuer, device=dev)
     t0 = time.perf_counter() - wall0
-    bar = curves.progress(cfg.iterations, start, f"teacher {cfg.arch} vs {cfg.evader}", progress)
+    bar = curves.progress(cfg.iterations, start, f"{kind} {label}", progress)
     env = None
     done_here = 0
     final = False
     for it in range(start, cfg.iterations):
         if it % cfg.checkpoint_every == 0 or env is None:
             seg = segment_seed(cfg.seed, it // cfg.checkpoint_every)
-            env = PursuitEvasionEnv(cfg.world(seg), cfg.evader, **cfg.evader_params)
+            env = PursuitEvasionEnv(
+                cfg.world(seg), cfg.evader, sensing=sensing, **cfg.evader_params
+            )
             obs = env.reset()
             gen = torch.Generator(device=dev).manual_seed(seg)
             cpu_gen = torch.Generator().manual_seed(seg + 1)
@@ -296,7 +341,7 @@ def train(
         ended, caught, returns = 0, 0, []
         with torch.no_grad():
             for _ in range(T):
-                ao, co = build.actor(obs, prev).float(), build.critic(obs).float()
+                ao, co = build.actor(obs, prev).float(), build.critic(obs, prev).float()
                 policy.update_normalizers(ao, co)
                 mu, hidden = policy.actor_mean(ao, hidden, starts)
                 value = policy.value(co)
@@ -317,7 +362,7 @@ def train(
                     whole |= done
                 prev = a.clamp(-1.0, 1.0) * (~done).unsqueeze(-1)
                 starts = done
-            last_value = policy.value(build.critic(obs).float())
+            last_value = policy.value(build.critic(obs, prev).float())
         storage.compute_returns(last_value, ppo.gamma, ppo.lam)
         stats = algo.update(storage, cpu_gen)
 
@@ -331,12 +376,7 @@ def train(
             **stats,
         }
         if cfg.eval_every and ((it + 1) % cfg.eval_every == 0 or it + 1 == cfg.iterations):
-            if probe is None:
-                row["eval_capture_rate"], row["eval_mean_ttc"] = greedy_eval(
-                    policy, cfg, cfg.eval_ics
-                )
-            else:
-                row.update(probe(policy))
+            row.update(evaluate(policy))
         history.append(row)
         bar.update(1)
         cap = row.get("eval_capture_rate", row["capture_rate"])
@@ -350,14 +390,14 @@ def train(
             bar.close()
             return {"policy": policy, "history": history, "checkpoint": None}
         if (it + 1) % cfg.checkpoint_every == 0 or final:
-            _save(ck_path, cfg, policy, algo, it + 1, history, final)
+            _save(ck_path, kind, cfg, policy, algo, it + 1, history, final)
             curves.write_csv(history, out / "curves.csv")
         if final:
             break
     bar.close()
     curves.write_csv(history, out / "curves.csv")
     curves.plot_curves(
-        {f"{cfg.arch} vs {cfg.evader}": history},
+        {label: history},
         out / "curves.png",
         ("reward", "capture_rate", "eval_capture_rate", "value_loss", "surrogate_loss", "lr"),
     )
@@ -371,10 +411,10 @@ def _to(storage: RolloutStorage, dev) -> RolloutStorage:
     return storage
 
 
-def _save(path, cfg, policy, algo, iteration, history, final):
+def _save(path, kind, cfg, policy, algo, iteration, history, final):
     checkpoints.save(
         path,
-        "teacher",
+        kind,
         cfg.to_dict(),
         model=policy.state_dict(),
         optimizer=algo.optimizer.state_dict(),

@@ -1,0 +1,299 @@
+"""Adaptation of a trained student to a new (out-of-distribution) evader (SPEC C5).
+
+    python -m learning.finetune --student runs/student-random/checkpoint.pt --evader dubins \
+        --preset quick --out runs/finetune-random-dubins [--supervision auto] [--device cuda]
+
+The student plays the new evader in its own mode (partial: Kalman filter under the limited
+field of view) and is supervised on every step of its own rollouts, as in DAgger with beta = 0:
+
+- latent supervision (students of a lookahead teacher): MSE(z_hat, z*) with z* = E*(future)
+  the teacher's encoder on the new evader's privileged future (exact for a scripted evader).
+  Only the encoder (the LSTM and the latent head) is trained; the policy MLP is frozen.
+- action supervision (students of latent-free teachers, e.g. the HJI game pursuer): MSE of the
+  action against the teacher's, all parameters trained (the paper's paradigm for pi_game).
+
+The observation normaliser is frozen: it belongs to the policy as much as to the encoder.
+Row 0 of the history is the un-adapted student, so a curve starts at its capture frequency.
+Checkpoints, segments and resume follow learning.student; <out>/checkpoint.pt is a student
+checkpoint (its config names the new evader) that learning.student.load_student reads.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+from evaders.checks import ConfigError, check_choice, check_int, check_number
+from learning import checkpoints, curves, presets
+from learning.cli import RUN_OVERRIDES, OneLineParser, add_run_arguments, overrides
+from learning.networks import Student
+from learning.student import (
+    GAME_TEACHER,
+    DaggerRollout,
+    StudentConfig,
+    TeacherLabels,
+    dagger_losses,
+    evaluate_student,
+    load_student,
+)
+from learning.teacher import check_evader, segment_seed
+
+SUPERVISIONS = ("auto", "latent", "action")
+
+
+@dataclass(frozen=True)
+class FinetuneConfig:
+    student: str = ""  # a student checkpoint path
+    evader: str = "dubins"
+    seed: int = 0
+    num_envs: int = 256
+    iterations: int = 200
+    chunk_steps: int = 20  # steps per rollout and per truncated-BPTT window
+    lr: float = 1e-3
+    supervision: str = "auto"  # auto: latent if the student's teacher has one, else action
+    max_grad_norm: float = 1.0
+    eval_every: int = 10  # iterations between evaluations on the fixed ICs; 0: off
+    eval_ics: int = 500
+    checkpoint_every: int = 50
+    max_minutes: float = 0.0  # wall-clock limit; 0: none
+    device: str = "cpu"
+    evader_params: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        c = "FinetuneConfig"
+        if not self.student:
+            raise ConfigError(f"{c}.student is required (a student checkpoint path)")
+        check_evader(c, self.evader)
+        check_int(c, "seed", self.seed, 0)
+        check_int(c, "num_envs", self.num_envs, 1)
+        check_int(c, "iterations", self.iterations, 1)
+        check_int(c, "chunk_steps", self.chunk_steps, 1)
+        check_number(c, "lr", self.lr, 0.0, 1.0, lo_open=True)
+        check_choice(c, "supervision", self.supervision, SUPERVISIONS)
+        check_number(c, "max_grad_norm", self.max_grad_norm, 0.0, 1e6, lo_open=True)
+        check_int(c, "eval_every", self.eval_every, 0)
+        check_int(c, "eval_ics", self.eval_ics, 1)
+        check_int(c, "checkpoint_every", self.checkpoint_every, 1)
+        check_number(c, "max_minutes", self.max_minutes, 0.0, math.inf)
+        if self.device.startswith("cuda") and not torch.cuda.is_available():
+            raise ConfigError(f"{c}.device = {self.device!r} but no CUDA device is available")
+        # the student (and through it its teacher) is checked now, before any training
+        _, scfg = load_student(self.student, f"{c}.student")
+        if self.supervision == "latent" and not teacher_has_latent(scfg):
+            raise ConfigError(
+                f"{c}.supervision = 'latent' but the student's teacher ({scfg.teacher}) has no "
+                "latent; use 'action' or 'auto'"
+            )
+
+    @property
+    def mode(self) -> str:
+        """The resolved supervision, 'latent' or 'action'."""
+        if self.supervision != "auto":
+            return self.supervision
+        return "latent" if teacher_has_latent(load_student(self.student)[1]) else "action"
+
+    def student_config(self) -> StudentConfig:
+        """The student's config against the new evader, on this run's device."""
+        scfg = load_student(self.student)[1]
+        return dataclasses.replace(
+            scfg, evader=self.evader, evader_params=dict(self.evader_params), device=self.device
+        )
+
+    def to_dict(self) -> dict:
+        return json.loads(json.dumps(dataclasses.asdict(self)))
+
+    @classmethod
+    def from_dict(cls, d: dict) -> FinetuneConfig:
+        return cls(**d)
+
+    @classmethod
+    def from_preset(cls, name: str = "quick", **overrides) -> FinetuneConfig:
+        return cls(**{**presets.preset(presets.FINETUNE, name, "FinetuneConfig"), **overrides})
+
+
+def teacher_has_latent(scfg: StudentConfig) -> bool:
+    return scfg.teacher != GAME_TEACHER and scfg.teacher_config.arch == "lookahead"
+
+
+def encoder_parameters(student: Student) -> list[torch.nn.Parameter]:
+    """The encoder E of the student: its LSTM and the latent head (not the policy MLP)."""
+    return [*student.lstm.parameters(), *student.latent_head.parameters()]
+
+
+def _evaluate(student, scfg, cfg, row) -> None:
+    if cfg.eval_every:
+        row["eval_capture_rate"], row["eval_mean_ttc"] = evaluate_student(
+            student, scfg, cfg.eval_ics
+        )
+
+
+def finetune(
+    cfg: FinetuneConfig,
+    out: str | Path,
+    *,
+    progress: bool = True,
+    resume: bool = True,
+    stop_after: int | None = None,
+) -> dict:
+    """Finetune (or resume) and return {'student', 'history', 'checkpoint'}; stop_after: return
+    after this many iterations of this call without a final checkpoint, as a kill would."""
+    out = Path(out)
+    dev = torch.device(cfg.device)
+    ck_path = out / "checkpoint.pt"
+    scfg = cfg.student_config()
+    mode = cfg.mode
+    student, _ = load_student(cfg.student, "FinetuneConfig.student")
+    student = student.to(dev).train()
+    params = encoder_parameters(student) if mode == "latent" else list(student.parameters())
+    for p in student.parameters():
+        p.requires_grad_(False)
+    for p in params:
+        p.requires_grad_(True)
+    opt = torch.optim.Adam(params, lr=cfg.lr)
+    history: list[dict] = []
+    start, wall0 = 0, 0.0
+    if resume and ck_path.exists():
+        ck = checkpoints.load(ck_path, "student", "checkpoint")
+        mine = ck.get("finetune")
+        if mine is None or json.loads(mine) != cfg.to_dict():
+            old = json.loads(mine) if mine else {}
+            diff = [k for k in cfg.to_dict() if old.get(k) != cfg.to_dict()[k]]
+            raise ConfigError(
+                f"{ck_path} was made by a different finetune config (fields: {', '.join(diff)});"
+                " use another --out or remove it"
+            )
+        student.load_state_dict(ck["model"])
+        opt.load_state_dict(ck["optimizer"])
+        start, history = int(ck["iteration"]), list(ck["history"])
+        wall0 = history[-1]["wall_s"] if history else 0.0
+        if ck.get("final"):
+            return {"student": student.eval(), "history": history, "checkpoint": ck_path}
+
+    n, T = cfg.num_envs, cfg.chunk_steps
+    dt = scfg.world(0, 1).dt
+    t0 = time.perf_counter() - wall0
+    if start == 0:  # row 0: the un-adapted student
+        row = {"iteration": 0, "env_steps": 0, "data_minutes": 0.0, "wall_s": 0.0}
+        row["loss"] = math.nan
+        _evaluate(student, scfg, cfg, row)
+        history = [row]
+        t0 = time.perf_counter()
+    labels = TeacherLabels(scfg)
+    desc = f"finetune {student.mode} ({mode}) vs {cfg.evader}"
+    bar = curves.progress(cfg.iterations, start, desc, progress)
+    roll = None
+    done_here = 0
+    for it in range(start, cfg.iterations):
+        if it % cfg.checkpoint_every == 0 or roll is None:
+            seg = segment_seed(cfg.seed, it // cfg.checkpoint_every)
+            roll = DaggerRollout(
+                student,
+                labels,
+                scfg.world(seg, n),
+                cfg.evader,
+                scfg.sensing(),
+                cfg.evader_params,
+                update_norm=False,
+            )
+        chunk = roll.chunk(T)
+        action_loss, latent_loss = dagger_losses(student, chunk)
+        loss = latent_loss if mode == "latent" else action_loss
+        opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(params, cfg.max_grad_norm)
+        opt.step()
+
+        ended, caught = chunk["ended"], chunk["caught"]
+        row = {
+            "iteration": it + 1,
+            "env_steps": (it + 1) * n * T,
+            "data_minutes": (it + 1) * n * T * dt / 60,
+            "wall_s": time.perf_counter() - t0,
+            "loss": loss.item(),
+            "action_loss": action_loss.item(),
+            "latent_loss": latent_loss.item(),
+            "capture_rate": caught / ended if ended else math.nan,
+            "episodes": ended,
+        }
+        final = it + 1 == cfg.iterations or (
+            cfg.max_minutes > 0 and row["wall_s"] >= 60 * cfg.max_minutes
+        )
+        if cfg.eval_every and ((it + 1) % cfg.eval_every == 0 or final):
+            _evaluate(student, scfg, cfg, row)
+        history.append(row)
+        bar.update(1)
+        cap = row.get("eval_capture_rate", row["capture_rate"])
+        bar.set_postfix(capture=f"{cap:.3f}", loss=f"{loss.item():.4f}")
+        done_here += 1
+        if stop_after is not None and done_here >= stop_after and not final:
+            bar.close()
+            return {"student": student, "history": history, "checkpoint": None}
+        if (it + 1) % cfg.checkpoint_every == 0 or final:
+            checkpoints.save(
+                ck_path,
+                "student",
+                scfg.to_dict(),
+                model=student.state_dict(),
+                optimizer=opt.state_dict(),
+                iteration=it + 1,
+                history=history,
+                final=final,
+                finetune=json.dumps(cfg.to_dict()),
+            )
+            curves.write_csv(history, out / "curves.csv")
+        if final:
+            break
+    bar.close()
+    curves.write_csv(history, out / "curves.csv")
+    curves.plot_curves(
+        {f"{Path(cfg.student).parent.name} ({mode}) vs {cfg.evader}": history},
+        out / "curves.png",
+        ("eval_capture_rate", "eval_mean_ttc", "capture_rate", "loss"),
+    )
+    return {"student": student.eval(), "history": history, "checkpoint": ck_path}
+
+
+def main(argv=None) -> int:
+    ap = OneLineParser(prog="python -m learning.finetune", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--student", required=True, help="student checkpoint.pt")
+    ap.add_argument("--evader", default="dubins")
+    ap.add_argument("--preset", default="quick")
+    ap.add_argument("--supervision", default="auto")
+    ap.add_argument("--lr", type=float)
+    ap.add_argument("--chunk-steps", type=int)
+    add_run_arguments(ap)
+    args = ap.parse_args(argv)
+    over = dict(
+        student=str(args.student),
+        evader=args.evader,
+        supervision=args.supervision,
+        seed=args.seed,
+        device=args.device,
+    )
+    over.update(overrides(args, RUN_OVERRIDES + ("lr", "chunk_steps")))
+    try:
+        if args.threads < 1:
+            raise ConfigError(f"--threads {args.threads} must be >= 1")
+        cfg = FinetuneConfig.from_preset(args.preset, **over)
+        torch.set_num_threads(args.threads)
+        res = finetune(cfg, args.out, progress=not args.no_progress)
+    except (ConfigError, TypeError) as e:
+        sys.stderr.write(f"{ap.prog}: error: {e}\n")
+        return 2
+    first, last = res["history"][0], res["history"][-1]
+    keep = ("iteration", "data_minutes", "wall_s", "eval_capture_rate", "eval_mean_ttc")
+    print(json.dumps({"before": {k: first[k] for k in keep if k in first}}))
+    print(json.dumps({"after": {k: last[k] for k in keep if k in last}}))
+    print(f"wrote {res['checkpoint']}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
