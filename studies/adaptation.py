@@ -38,6 +38,7 @@ from studies.train_vs_test_matrix import (  # noqa: E402
 PROG = "python -m studies.adaptation"
 NEW_EVADER = "dubins"
 BUDGET_S = 300.0  # the paper's "within 5 minutes"
+HORIZON_S = 20.0
 COLOURS = {"random": "tab:blue", "marl": "tab:green", "game": "tab:red"}
 
 
@@ -46,27 +47,51 @@ def history(record: dict) -> list[dict]:
 
 
 def evaluated(rows: list[dict]) -> list[dict]:
-    return [r for r in rows if math.isfinite(r.get("eval_capture_rate", math.nan))]
+    """The rows with an evaluation, each with its capture frequency added."""
+    out = []
+    for r in rows:
+        if math.isfinite(r.get("eval_capture_rate", math.nan)):
+            out.append({**r, "captures_per_min": frequency(r)})
+    return out
 
 
-def at_budget(rows: list[dict], budget_s: float) -> float:
-    """The capture frequency of the last evaluation within budget_s of finetuning."""
+def frequency(row: dict, horizon_s: float = HORIZON_S) -> float:
+    """Captures per minute of pursuit: episodes restart on capture, so this is the captured
+    fraction over the mean time an episode lasts (an uncaptured one lasts the horizon)."""
+    rate = row["eval_capture_rate"]
+    if rate == 0:
+        return 0.0
+    lasts = rate * row["eval_mean_ttc"] + (1.0 - rate) * horizon_s
+    return 60.0 * rate / lasts
+
+
+def at_budget(rows: list[dict], key: str, budget_s: float = BUDGET_S) -> float:
+    """`key` at the last evaluation within budget_s of finetuning."""
     within = [r for r in evaluated(rows) if r["wall_s"] <= budget_s]
-    return within[-1]["eval_capture_rate"] if within else math.nan
+    return within[-1][key] if within else math.nan
+
+
+def times(before: float, after: float) -> float:
+    """after / before; inf for a start from zero, nan when nothing was ever captured."""
+    if before > 0:
+        return after / before
+    return math.inf if after > 0 else math.nan
 
 
 def plot(runs: dict[str, dict[int, list[dict]]], path: Path) -> None:
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4), constrained_layout=True)
-    for ax, x, label in (
-        (axes[0], "wall_s", "finetuning wall-clock [s]"),
-        (axes[1], "env_steps", "finetuning env steps"),
+    fig, grid = plt.subplots(2, 2, figsize=(11, 7.5), constrained_layout=True)
+    for ax, x, label, y, ylabel in (
+        (grid[0, 0], "wall_s", "finetuning wall-clock [s]", "eval_capture_rate", "capture rate"),
+        (grid[0, 1], "env_steps", "finetuning env steps", "eval_capture_rate", "capture rate"),
+        (grid[1, 0], "wall_s", "finetuning wall-clock [s]", "captures_per_min", "captures / min"),
+        (grid[1, 1], "env_steps", "finetuning env steps", "captures_per_min", "captures / min"),
     ):
         for ev, by_seed in runs.items():
             for k, (_seed, rows) in enumerate(sorted(by_seed.items())):
                 rows = evaluated(rows)
                 ax.plot(
                     [r[x] for r in rows],
-                    [r["eval_capture_rate"] for r in rows],
+                    [r[y] for r in rows],
                     color=COLOURS.get(ev),
                     alpha=0.9 if k == 0 else 0.45,
                     marker="o",
@@ -78,10 +103,11 @@ def plot(runs: dict[str, dict[int, list[dict]]], path: Path) -> None:
         if x == "wall_s":
             ax.axvline(BUDGET_S, color="0.5", ls="--", lw=0.8)
         ax.set_xlabel(label)
-        ax.set_ylabel(f"capture frequency vs {NEW_EVADER}")
-        ax.set_ylim(-0.02, 1.02)
+        ax.set_ylabel(f"{ylabel} vs {NEW_EVADER}")
+        if y == "eval_capture_rate":
+            ax.set_ylim(-0.02, 1.02)
         ax.grid(alpha=0.3)
-    axes[0].legend(fontsize=8)
+    grid[0, 0].legend(fontsize=8)
     fig.suptitle(f"Partial-observation students finetuned against the {NEW_EVADER} evader")
     fig.savefig(path, dpi=130)
     plt.close(fig)
@@ -98,53 +124,58 @@ def claims(runs: dict[str, dict[int, list[dict]]]) -> list[str]:
         lo, hi = np.percentile(draws, [2.5, 97.5])
         return float(xs.mean()), float(lo), float(hi)
 
-    before, budget, final, gain = {}, {}, {}, {}
+    before, budget, final, gain, rate0, rate5 = {}, {}, {}, {}, {}, {}
     lines = [
-        "| student | supervision | capture before | after <= 5 min | after the whole run | "
-        "gain (after 5 min - before) | x before |",
-        "|---|---|---|---|---|---|---|",
+        "| student | supervision | captures/min before | after <= 5 min | after the whole run | "
+        "gain (after 5 min - before) | x before | capture rate before -> after 5 min |",
+        "|---|---|---|---|---|---|---|---|",
     ]
     for ev, by_seed in runs.items():
-        b = [evaluated(r)[0]["eval_capture_rate"] for r in by_seed.values()]
-        a5 = [at_budget(r, BUDGET_S) for r in by_seed.values()]
-        af = [evaluated(r)[-1]["eval_capture_rate"] for r in by_seed.values()]
+        b = [evaluated(r)[0]["captures_per_min"] for r in by_seed.values()]
+        a5 = [at_budget(r, "captures_per_min") for r in by_seed.values()]
+        af = [evaluated(r)[-1]["captures_per_min"] for r in by_seed.values()]
         before[ev], budget[ev], final[ev] = ci(b), ci(a5), ci(af)
         gain[ev] = ci([y - x for x, y in zip(b, a5, strict=True)])
-        ratio = budget[ev][0] / before[ev][0] if before[ev][0] > 0 else math.inf
+        rate0[ev] = ci([evaluated(r)[0]["eval_capture_rate"] for r in by_seed.values()])
+        rate5[ev] = ci([at_budget(r, "eval_capture_rate") for r in by_seed.values()])
+        ratio = times(before[ev][0], budget[ev][0])
         sup = "action" if ev == "game" else "latent"
         lines.append(
-            f"| pi_{ev} | {sup} | {tables.fmt(before[ev], 3)} | {tables.fmt(budget[ev], 3)} | "
-            f"{tables.fmt(final[ev], 3)} | {tables.fmt(gain[ev], 3)} | {ratio:.2f} |"
+            f"| pi_{ev} | {sup} | {tables.fmt(before[ev])} | {tables.fmt(budget[ev])} | "
+            f"{tables.fmt(final[ev])} | {tables.fmt(gain[ev])} | {ratio:.2f} | "
+            f"{rate0[ev][0]:.3f} -> {rate5[ev][0]:.3f} |"
         )
     r, m, g = (k in runs for k in ("random", "marl", "game"))
     rows = []
     if r:
-        x = budget["random"][0] / before["random"][0] if before["random"][0] > 0 else math.inf
+        x = times(before["random"][0], budget["random"][0])
         rows.append(
             "| C5 pi_rand | triples its capture frequency within 5 minutes | "
-            f"{before['random'][0]:.3f} -> {budget['random'][0]:.3f} (x{x:.2f}) | "
+            f"captures/min {before['random'][0]:.2f} -> {budget['random'][0]:.2f} (x{x:.2f}) | "
             f"{'yes' if x >= 3 else ('partly: improves, less than 3x' if x > 1 else 'no')} |"
         )
     if r and m:
         starts = before["marl"][0] > before["random"][0]
         slower = gain["marl"][0] < gain["random"][0]
         rows.append(
-            "| C5 pi_marl | starts better than pi_rand, improves slower | before "
-            f"{before['marl'][0]:.3f} vs {before['random'][0]:.3f}; gain {gain['marl'][0]:+.3f} "
-            f"vs {gain['random'][0]:+.3f} | "
+            "| C5 pi_marl | starts better than pi_rand, improves slower | captures/min before "
+            f"{before['marl'][0]:.2f} vs {before['random'][0]:.2f}; gain {gain['marl'][0]:+.2f} "
+            f"vs {gain['random'][0]:+.2f} | "
             f"{'yes' if starts and slower else ('partly' if starts or slower else 'no')} |"
         )
     if g:
-        fails = not (gain["game"][1] > 0) and gain["game"][0] < 0.1
+        fails = gain["game"][0] < 0.1 * max(before["game"][0], 1e-9)  # under 10 % better
         rows.append(
-            "| C5 pi_game | fails to adapt | gain "
-            f"{tables.fmt(gain['game'], 3)} | {'yes' if fails else 'no'} |"
+            "| C5 pi_game | fails to adapt | captures/min gain "
+            f"{tables.fmt(gain['game'])} (before {before['game'][0]:.2f}) | "
+            f"{'yes' if fails else 'no'} |"
         )
     return [
         *lines,
         "",
-        "Intervals: 95 % bootstrap over seeds. Wall-clock is this run's, on a shared 2-core CPU "
-        "(stages run two at a time), evaluations excluded where learning.finetune excludes them.",
+        "Capture frequency = captures per minute of pursuit (episodes restart on capture; an "
+        "uncaptured one lasts 20 s). Intervals: 95 % bootstrap over seeds. Wall-clock is this "
+        "run's on a shared 2-core CPU (stages run two at a time), evaluation probes included.",
         "",
         "| claim | paper | measured | holds |",
         "|---|---|---|---|",

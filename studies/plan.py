@@ -126,7 +126,7 @@ class Plan:
 
         name, over = self.p["finetune"]
         values = values_of(FinetuneConfig, lp.FINETUNE, name, "FinetuneConfig", over)
-        values.update(seed=seed, evader=new_evader)
+        values.update(seed=seed, evader=new_evader, eval_ics=self.p["ics"])
         needs = {"tube": "tube", "student": self.student(evader, "partial", seed)}
         if new_evader == "marl":
             needs["marl"] = self.marl()

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from studies import distillation, train_vs_test_matrix
+from studies import adaptation, direct_ppo, distillation, train_vs_test_matrix
 from studies.plan import REFERENCES, TEST_EVADERS
 
 
@@ -22,6 +22,7 @@ def test_smoke_pipeline_end_to_end(tmp_path, monkeypatch, capsys):
     capsys.readouterr()
     check_matrix_outputs(tmp_path)
     check_cached_rerun_and_distillation(tmp_path, args, capsys)
+    check_adaptation_and_direct_ppo(tmp_path, args, capsys)
 
 
 def check_matrix_outputs(root):
@@ -93,3 +94,29 @@ def test_bad_arguments_exit_2_with_one_line(tmp_path, capsys):
         )
         err = capsys.readouterr().err.strip()
         assert err.count("\n") == 0 and "error" in err, err
+
+
+def check_adaptation_and_direct_ppo(root, args, capsys):
+    assert adaptation.main([*args, "--out", str(root / "adapt")]) == 0
+    err = capsys.readouterr().err
+    started = sorted(line.split("] ")[1] for line in err.splitlines() if line.endswith("started"))
+    assert started == [f"finetune/{e}-to-dubins/s0: started" for e in ("game", "marl", "random")]
+    text = (root / "adapt" / "summary.md").read_text()
+    assert text.count("| C5 ") == 3
+    matrix = xr.open_dataset(root / "matrix" / "matrix.nc")
+    for e in ("random", "marl", "game"):
+        rows = list(csv.DictReader(open(root / "adapt" / f"curves_pi_{e}_s0.csv")))
+        assert float(rows[0]["iteration"]) == 0  # the un-adapted student first
+        # ... evaluated exactly as the matrix evaluates it against dubins
+        expect = float(matrix.captured.sel(pursuer=f"partial-{e}", evader="dubins").mean())
+        assert float(rows[0]["eval_capture_rate"]) == pytest.approx(expect)
+
+    assert direct_ppo.main([*args, "--out", str(root / "direct")]) == 0
+    capsys.readouterr()
+    ds = xr.open_dataset(root / "direct" / "eval.nc")
+    assert set(ds.pursuer.values) == {"direct-ppo", "random-action", "partial-random"}
+    np.testing.assert_array_equal(
+        ds.captured.sel(pursuer="partial-random").values,
+        matrix.captured.sel(pursuer="partial-random", evader=["random", "dubins"]).values,
+    )
+    assert "| C7 |" in (root / "direct" / "summary.md").read_text()
