@@ -147,7 +147,7 @@ class StudentConfig:
         t = self.teacher_config
         return WorldConfig(
             num_envs=num_envs or self.num_envs,
-            future_steps=t.future_steps if t else 8,
+            future_steps=t.future_steps if t else 0,  # the game teacher reads no future
             lag_tau=t.lag_tau if t else 0.0,
             stagger_start=True,
             seed=seed,

@@ -110,7 +110,8 @@ def evaluate(config: dict, out: Path, inputs: dict) -> dict:
     ps = [pursuer_factory(p, config, inputs) for p in config["pursuers"]]
     params = {e: _evader_params(e, config, inputs) for e in config["evaders"]}
     params["game"] = dict(config.get("game", {}), progress=False)
-    ds = run_eval(ps, config["evaders"], config["ics"], 0, params=params)
+    world = _world(any(p["kind"] == "teacher" for p in config["pursuers"]))
+    ds = run_eval(ps, config["evaders"], config["ics"], 0, world=world, params=params)
     write_netcdf(ds, out / EVAL_FILE)
     rates = ds.captured.mean("ic")
     return {
@@ -132,6 +133,7 @@ def oracles(config: dict, out: Path, inputs: dict) -> dict:
         config["evaders"],
         config["ics"],
         0,
+        world=_world(False),
         params=params,
         clairvoyant=True,
         hji=True,
@@ -145,6 +147,12 @@ def oracles(config: dict, out: Path, inputs: dict) -> dict:
             for e in ds.evader.values
         },
     }
+
+
+def _world(future: bool) -> WorldConfig:
+    """The evaluation world; the privileged future (a rollout per step for a reactive evader)
+    only where a teacher reads it. It changes no trajectory."""
+    return WorldConfig() if future else WorldConfig(future_steps=0)
 
 
 def _nanmean(a) -> float:
