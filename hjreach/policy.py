@@ -38,6 +38,9 @@ class GamePolicy:
     state is moved by that component's own effect, G[:, j] (u_j - rest_j) * hold, and q_j is
     evaluated there. If the sign flips, the component takes the secant root, the input that
     lands on the switching surface, instead of overshooting it and chattering across it.
+
+    `fast` (default) evaluates the held check of all components in one gather; False keeps one
+    gather per component (the reference; the controls are the same, tests/test_hj_policy.py).
     """
 
     def __init__(
@@ -46,6 +49,7 @@ class GamePolicy:
         tie_tol: float = 1e-3,
         time_optimal: bool = True,
         hold: float | None = None,
+        fast: bool = True,
     ):
         config = json.loads(solution.attrs["config"])
         self.game = system_from_config(config["game"])
@@ -55,6 +59,7 @@ class GamePolicy:
         if hold is not None and not hold > 0:
             raise ValueError(f"hold must be None or > 0 seconds, got {hold}")
         self.hold = hold
+        self.fast = bool(fast)
         self.times = jnp.asarray(solution["time_to_go"].values, jnp.float32)
         self.horizon = float(self.times[-1])
         self.values = jnp.asarray(solution["value"].values, jnp.float32)
@@ -155,7 +160,46 @@ class GamePolicy:
         return tuple(jnp.stack([jnp.broadcast_to(c, shape) for c in u], -1) for u in inputs)
 
     def _land_on_switch(self, u, matrix_fn, box, comps, costate, gradients, times, tau):
-        # The moved state keeps the costate's time-to-go: it is one hold away.
+        # The moved state keeps the costate's time-to-go: it is one hold away. With `fast` the
+        # moved states of all components are interpolated in one gather (the same rows and
+        # weights, so the same numbers): XLA runs the per-component gathers of the plain path
+        # concurrently, and two gathers over a 300 MB table fighting for two cores cost
+        # 1.5-2x one gather of both.
+        if not self.fast:
+            return self._land_on_switch_each(
+                u, matrix_fn, box, comps, costate, gradients, times, tau
+            )
+        g = matrix_fn(comps)
+        shape = comps[0].shape
+        rests, qs, moved = [], [], []
+        for j, (lo, hi) in enumerate(zip(box.lo, box.hi, strict=True)):
+            rest = min(max(0.0, lo), hi)
+            col = [g[i][j] for i in range(len(comps))]
+            rests.append(rest)
+            qs.append(sum(c * p for c, p in zip(col, costate, strict=True)))
+            m = jnp.stack(
+                [
+                    jnp.broadcast_to(xi + self.hold * c * (u[j] - rest), shape)
+                    for xi, c in zip(comps, col, strict=True)
+                ],
+                -1,
+            )
+            moved.append(self._wrap(m))
+        moved = jnp.stack(moved, -2)  # (..., m, n)
+        p2_all = self._interp_in_time(gradients, times, moved, tau[..., None])
+        out = []
+        for j, (rest, q) in enumerate(zip(rests, qs, strict=True)):
+            m = moved[..., j, :]
+            p2 = [p2_all[..., j, i] for i in range(p2_all.shape[-1])]
+            col2 = [row[j] for row in matrix_fn([m[..., i] for i in range(len(comps))])]
+            q2 = sum(c * p for c, p in zip(col2, p2, strict=True))
+            crossed = q * q2 < 0
+            frac = jnp.clip(q / jnp.where(crossed, q - q2, 1.0), 0.0, 1.0)
+            out.append(jnp.where(crossed, rest + (u[j] - rest) * frac, u[j]))
+        return out
+
+    def _land_on_switch_each(self, u, matrix_fn, box, comps, costate, gradients, times, tau):
+        """The reference: one interpolation per component."""
         g = matrix_fn(comps)
         out = []
         for j, (lo, hi) in enumerate(zip(box.lo, box.hi, strict=True)):

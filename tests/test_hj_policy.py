@@ -120,3 +120,27 @@ def test_held_inputs_land_on_the_switching_surface_instead_of_crossing_it(soluti
     np.testing.assert_array_equal(held.pursuer(far, HORIZON), policy.pursuer(far, HORIZON))
     with pytest.raises(ValueError, match="hold"):
         GamePolicy(solution, hold=0.0)
+
+
+def test_fast_held_check_gives_the_reference_controls(solution):
+    """The default held path (one gather for every component's moved state) against the
+    per-component reference, for both players and both entry points, on random states that
+    cover the tube, its edge and the grid's boundary (many near a switching surface)."""
+    fast = GamePolicy(solution, hold=0.2)
+    ref = GamePolicy(solution, hold=0.2, fast=False)
+    assert fast.fast and not ref.fast
+    rng = np.random.default_rng(7)
+    n = 20_000
+    x = np.stack(
+        [rng.uniform(-11, 11, n), rng.uniform(-11, 11, n), rng.uniform(-math.pi, math.pi, n)], -1
+    ).astype(np.float32)
+    tau = rng.uniform(0.0, HORIZON, n).astype(np.float32)
+    held = 0
+    for player in ("pursuer", "evader"):
+        a, b = fast.act(player, x, tau), ref.act(player, x, tau)
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-5)
+        bang = GamePolicy(solution, hold=None).act(player, x, tau)
+        held += int((np.abs(b - bang) > 1e-3).any(-1).sum())
+    assert held > 100  # the check mattered on many of these states
+    for a, b in zip(fast.controls(x, tau), ref.controls(x, tau), strict=True):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-5)

@@ -7,6 +7,7 @@ the game-vs-game capture times agree with the HJI time to within a few steps.
 
 import math
 
+import jax
 import numpy as np
 import pytest
 import torch
@@ -124,3 +125,35 @@ def test_the_game_needs_symmetric_turn_bounds_and_a_valid_grid():
     env_cfg = WorldConfig(num_envs=2, evader=dict(v=(0.0, 2.5), w=(-1.0, 2.0)))
     with pytest.raises(ValueError, match=r"symmetric turn-rate bounds; evader w = \(-1, 2\)"):
         PursuitEvasionEnv(env_cfg, "game")
+
+
+def test_fast_and_reference_held_paths_play_the_same_game(solve):
+    """Game pursuer vs game evader in the world with the fast held check and with the
+    per-component reference: the same controls, so the same episodes and capture steps."""
+    cfg = GameSolveConfig(**{k: v for k, v in solve.items() if k != "progress"})
+    pol = game_policy(
+        WORLD.pursuer, WORLD.evader, WORLD.capture_radius, WORLD.horizon_s, cfg, progress=False
+    )[0]
+    assert pol.fast
+    world = WorldConfig(num_envs=256, episode_steps=50, future_steps=0, auto_reset=False)
+    captured = {}
+    for fast in (True, False):
+        pol.fast = fast  # read when the kernel is traced: trace it again
+        pol._controls = jax.jit(pol._controls_impl, static_argnames="only")
+        try:
+            env = PursuitEvasionEnv(world, "game", **solve)
+            pursuer = pursuers.make("game", **solve)
+            pursuer.bind(world)
+            obs = env.reset()
+            steps = torch.full((world.num_envs,), -1)
+            for k in range(world.episode_steps):
+                obs, _, done, info = env.step(pursuer.act(obs))
+                steps = torch.where((steps < 0) & info["captured"], k + 1, steps)
+                if bool(done.all()):
+                    break
+            captured[fast] = steps
+        finally:
+            pol.fast = True
+            pol._controls = jax.jit(pol._controls_impl, static_argnames="only")
+    torch.testing.assert_close(captured[True], captured[False])
+    assert (captured[True] > 0).float().mean() > 0.5
