@@ -71,7 +71,7 @@ def summarise(ds: xr.Dataset, n_boot: int = 1000) -> list[dict]:
             row = {"pursuer": str(p), "evader": str(e), "seeds": int(have.sum())}
             for st in STATS:
                 row[st], row[st + "_lo"], row[st + "_hi"] = bootstrap(cap, t, st, n_boot)
-            if "hji_time" in ds:
+            if "hji_time" in ds and e == "game":  # the HJI time is the game evader's optimum
                 h = ds.hji_time.values
                 ratio = t / h[None, :]
                 ok = np.isfinite(ratio)
@@ -95,7 +95,9 @@ def oracle_rows(ds: xr.Dataset, n_boot: int = 1000) -> list[dict]:
         pairs.append(("oracle: HJI", "game", ds.hji_time.values))
     if "clairvoyant_time" in ds:
         for e in ds.clairvoyant_time.evader.values:
-            pairs.append(("oracle: clairvoyant", str(e), ds.clairvoyant_time.sel(evader=e).values))
+            t = ds.clairvoyant_time.sel(evader=e).values
+            if np.isfinite(t).any():  # reactive evaders have no pursuer-independent bound
+                pairs.append(("oracle: clairvoyant", str(e), t))
     for label, e, t in pairs:
         t = np.asarray(t, float)[None, :]
         row = {"pursuer": label, "evader": e, "seeds": 0}

@@ -144,11 +144,15 @@ def _rank_corr(a: np.ndarray, b: np.ndarray) -> float:
 
 def c6(ds: xr.Dataset) -> list[str]:
     """C6: a pursuer trained on the optimal but less diverse game evader overfits: its capture
-    times against the random evader mirror those against the game evader."""
+    times against the random evader mirror those against the game evader. Measured per pursuer:
+    the mean times vs random and vs game (uncaptured = the horizon), the Wasserstein-1 distance
+    between the two distributions, and their per-IC rank correlation."""
+    from scipy.stats import wasserstein_distance
+
     lines = [
-        "| pursuer | mean t vs random [s] | mean t vs game [s] | per-IC rank correlation of "
-        "t vs random with t vs game |",
-        "|---|---|---|---|",
+        "| pursuer | mean t vs random [s] | mean t vs game [s] | W1(t vs random, t vs game) [s] "
+        "| per-IC rank correlation |",
+        "|---|---|---|---|---|",
     ]
     found = {}
     for mode in MODES:
@@ -159,22 +163,31 @@ def c6(ds: xr.Dataset) -> list[str]:
             tr, tg = _ttc_filled(ds, p, "random"), _ttc_filled(ds, p, "game")
             corr = [_rank_corr(tr[s], tg[s]) for s in range(tr.shape[0])]
             rho = float(np.mean([c for c in corr if math.isfinite(c)] or [math.nan]))
-            found[p] = (tr.mean(), tg.mean(), rho)
+            w1 = float(np.mean([wasserstein_distance(tr[s], tg[s]) for s in range(tr.shape[0])]))
+            found[p] = (tr.mean(), tg.mean(), w1, rho)
             lines.append(
-                f"| {p} | {tr.mean():.2f} | {tg.mean():.2f} | {rho:.2f} "
+                f"| {p} | {tr.mean():.2f} | {tg.mean():.2f} | {w1:.2f} | {rho:.2f} "
                 f"(seeds: {', '.join(f'{c:.2f}' for c in corr)}) |"
             )
-    g, r = found.get("partial-game"), found.get("partial-random")
-    if g and r:
+    lines += [
+        "",
+        "Uncaptured episodes count as 20 s; W1 and the correlation are means over seeds.",
+    ]
+    for mode in MODES:
+        g, r = found.get(student_label("game", mode)), found.get(student_label("random", mode))
+        if not (g and r):
+            continue
         slower = g[0] > r[0]
-        mirrors = g[2] > r[2]
-        verdict = "yes" if slower and mirrors else ("partly" if slower or mirrors else "no")
+        mirrors = g[3] >= 0.5 and g[2] < 0.5 * r[2]
+        verdict = "yes" if slower and mirrors else ("partly" if slower else "no")
         lines += [
             "",
-            f"C6 (partial-observation students): pi_game vs random takes {g[0]:.2f} s against "
-            f"pi_rand's {r[0]:.2f} s ({'slower' if slower else 'not slower'}); the per-IC rank "
-            f"correlation of its times vs random with its times vs game is {g[2]:.2f} against "
-            f"pi_rand's {r[2]:.2f} ({'higher' if mirrors else 'not higher'}). Holds: {verdict}.",
+            f"C6 ({mode} observation): pi_game takes {g[0]:.2f} s against the random evader, "
+            f"pi_rand {r[0]:.2f} s ({'slower: it overfits' if slower else 'not slower'}). Its "
+            f"times vs random {'do' if mirrors else 'do not'} mirror its times vs game (W1 "
+            f"{g[2]:.2f} s against pi_rand's {r[2]:.2f} s; rank correlation {g[3]:.2f}; "
+            "mirroring asks for a correlation >= 0.5 and half pi_rand's W1). "
+            f"Holds: {verdict}.",
         ]
     return lines
 
