@@ -116,7 +116,7 @@ def matrix_plot(rows: list[dict], pursuers, evaders, path: Path, horizon: float)
                         ha="center",
                         va="center",
                         fontsize=8,
-                        color="w" if v < 0.6 * vmax else "k",
+                        color=_ink(im, v),
                     )
         ax.set_xticks(range(len(evaders)), evaders, rotation=30, ha="right")
         ax.set_yticks(range(len(pursuers)), pursuers)
@@ -126,6 +126,12 @@ def matrix_plot(rows: list[dict], pursuers, evaders, path: Path, horizon: float)
     axes[0].set_ylabel("pursuer (trained against)")
     fig.savefig(path, dpi=130)
     plt.close(fig)
+
+
+def _ink(im, v: float) -> str:
+    """Black on light cells, white on dark ones."""
+    r, g, b, _ = im.cmap(im.norm(v))
+    return "k" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "w"
 
 
 def _ttc_filled(ds: xr.Dataset, p: str, e: str) -> np.ndarray:
