@@ -51,6 +51,12 @@ class WorldSpec:
     def horizon_s(self) -> float:
         return self.dt * self.episode_steps
 
+    @property
+    def drawn_plan_steps(self) -> int:
+        """The plan length scripted evaders draw random episodes for: at least the SPEC's 8, so
+        a world without the privileged future draws the same episodes as one with it."""
+        return max(self.plan_steps, 8)
+
     def generator(self) -> torch.Generator:
         return torch.Generator(device=self.device).manual_seed(int(self.seed))
 
@@ -167,7 +173,7 @@ class PlannedEvader(Evader):
 
     def bind(self, spec: WorldSpec) -> None:
         super().bind(spec)
-        self.length = spec.episode_steps + spec.plan_steps + 1
+        self.length = spec.episode_steps + spec.drawn_plan_steps + 1
         self.ring = torch.zeros(self.length, 2, spec.num_envs, device=spec.device, dtype=spec.dtype)
         self.tick = 0
         size = max(64, spec.num_envs // 8)

@@ -69,7 +69,7 @@ class RandomEvader(Evader):
         self.speeds = torch.tensor(speeds, **kw)
         self.turns = torch.tensor(turns, **kw)
         self.width = max(spec.plan_steps, 1)
-        self.n_segments = (spec.episode_steps + self.width + 1) // self.min_steps + 2
+        self.n_segments = (spec.episode_steps + spec.drawn_plan_steps + 1) // self.min_steps + 2
         self.inv_hold = torch.ones(n, **kw)
         self.v_table = torch.zeros(self.n_segments, n, **kw)
         self.w_table = torch.zeros(self.n_segments, n, **kw)

@@ -146,3 +146,22 @@ def test_reset_subset_only_changes_those_envs(name):
     mask[5] = True
     env.evader.reset(mask)
     assert torch.equal(env.evader.plan(env.evader_obs(), 8)[0], after[0])
+
+
+@pytest.mark.parametrize("name", ["random", "dubins"])
+def test_streams_do_not_depend_on_the_privileged_future(name):
+    """A world without the privileged future (evaluation of students) draws the same random
+    episodes as one with it (teachers), so every pursuer meets the same evader."""
+    from learning.env import PursuitEvasionEnv, WorldConfig
+
+    paths = []
+    for k in (0, 8):
+        env = PursuitEvasionEnv(WorldConfig(num_envs=64, future_steps=k, seed=3), name)
+        env.reset()
+        steps = []
+        for t in range(250):  # several episodes: resets draw from the pool too
+            u = torch.stack((torch.full((64,), 1.0 + (t % 3)), torch.zeros(64)), -1)
+            env.step(u.to(env.dtype))
+            steps.append(env.evader_state.clone())
+        paths.append(torch.stack(steps))
+    assert torch.equal(paths[0], paths[1])
