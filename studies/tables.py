@@ -150,7 +150,8 @@ def markdown(rows: Sequence[dict]) -> str:
             f"{ci(r, 'mean_ttc')} | {ci(r, 'median_ttc')} |"
         )
         if ratio_h:
-            line += f" {r.get('mean_ratio_to_hji', math.nan):.2f} |"
+            v = r.get("mean_ratio_to_hji", math.nan)
+            line += f" {v:.2f} |" if math.isfinite(v) else " - |"
         if ratio_c:
             v = r.get("mean_ratio_to_clairvoyant", math.nan)
             line += f" {v:.2f} |" if math.isfinite(v) else " - |"
