@@ -28,12 +28,13 @@ from evaders.checks import ConfigError  # noqa: E402
 from learning import curves  # noqa: E402
 from learning.cli import OneLineParser  # noqa: E402
 from studies import pipeline, tables  # noqa: E402
-from studies.plan import TRAIN_EVADERS, Plan  # noqa: E402
-from studies.train_vs_test_matrix import (  # noqa: E402
+from studies.cli import (  # noqa: E402
     add_pipeline_arguments,
     resolve_preset,
     run_pipeline,
+    write_command,
 )
+from studies.plan import TRAIN_EVADERS, Plan  # noqa: E402
 
 PROG = "python -m studies.adaptation"
 NEW_EVADER = "dubins"
@@ -217,7 +218,7 @@ def main(argv=None) -> int:
         ]
     )
     (out / "summary.md").write_text(text)
-    (out / "command.txt").write_text(" ".join(["python -m studies.adaptation", *argv]) + "\n")
+    write_command(out, PROG, argv)
     print(text)
     return 0
 

@@ -23,8 +23,8 @@ from learning import curves
 from learning.cli import OneLineParser
 from learning.evaluate import write_netcdf
 from studies import collect, pipeline, tables
+from studies.cli import add_pipeline_arguments, resolve_preset, run_pipeline, write_command
 from studies.plan import Plan, student_label
-from studies.train_vs_test_matrix import add_pipeline_arguments, resolve_preset, run_pipeline
 
 PROG = "python -m studies.direct_ppo"
 EVADER = "random"
@@ -111,7 +111,7 @@ def main(argv=None) -> int:
         ]
     )
     (out / "summary.md").write_text(text)
-    (out / "command.txt").write_text(" ".join(["python -m studies.direct_ppo", *argv]) + "\n")
+    write_command(out, PROG, argv)
     print(text)
     return 0
 

@@ -8,7 +8,7 @@ camera + Kalman filter).
 
 Shares the pipeline (and so its cache) with studies.train_vs_test_matrix. Writes eval.nc,
 heatmaps.png (two rows as the paper's figure: full above, partial below; seed 0),
-summary.md / summary.csv, claims.md (C3, C4) and command.txt to --out.
+summary.md / summary.csv (with C3, C4) and command.txt to --out.
 """
 
 from __future__ import annotations
@@ -25,13 +25,14 @@ from evaders.checks import ConfigError  # noqa: E402
 from learning.cli import OneLineParser  # noqa: E402
 from learning.evaluate import write_netcdf  # noqa: E402
 from studies import collect, pipeline, tables  # noqa: E402
-from studies.plan import TRAIN_EVADERS, Plan, student_label, teacher_label  # noqa: E402
-from studies.plots import capture_heatmaps  # noqa: E402
-from studies.train_vs_test_matrix import (  # noqa: E402
+from studies.cli import (  # noqa: E402
     add_pipeline_arguments,
     resolve_preset,
     run_pipeline,
+    write_command,
 )
+from studies.plan import TRAIN_EVADERS, Plan, student_label, teacher_label  # noqa: E402
+from studies.plots import capture_heatmaps  # noqa: E402
 
 PROG = "python -m studies.distillation"
 
@@ -148,9 +149,7 @@ def main(argv=None) -> int:
         ]
     )
     (out / "summary.md").write_text(text)
-    (out / "command.txt").write_text(
-        " ".join(["python -m studies.distillation", *argv]).strip() + "\n"
-    )
+    write_command(out, PROG, argv)
     print(text)
     return 0
 

@@ -20,9 +20,7 @@ capture_matrix.png and command.txt.
 from __future__ import annotations
 
 import math
-import shlex
 import sys
-import time
 from pathlib import Path
 
 import matplotlib
@@ -36,38 +34,11 @@ from evaders.checks import ConfigError  # noqa: E402
 from learning.cli import OneLineParser  # noqa: E402
 from learning.evaluate import write_netcdf  # noqa: E402
 from studies import collect, pipeline, tables  # noqa: E402
+from studies.cli import add_pipeline_arguments, resolve_preset, run_pipeline, write_command  # noqa: E402
 from studies.plan import MODES, TEST_EVADERS, TRAIN_EVADERS, Plan, student_label  # noqa: E402
 from studies.plots import capture_heatmaps  # noqa: E402
-from studies.presets import PIPELINE, pipeline_preset  # noqa: E402
 
 PROG = "python -m studies.train_vs_test_matrix"
-
-
-def add_pipeline_arguments(ap, out: str) -> None:
-    """The options every pipeline study takes."""
-    ap.add_argument("--preset", default="default", help=f"one of {', '.join(PIPELINE)}")
-    ap.add_argument("--seeds", help="comma-separated training seeds (default: the preset's)")
-    ap.add_argument("--jobs", type=int, help="local worker processes (default: the preset's)")
-    ap.add_argument("--scheduler", help="address of a Dask distributed scheduler")
-    ap.add_argument("--out", type=Path, default=Path(out))
-    ap.add_argument("--cache", type=Path, default=Path("cache/studies"))
-
-
-def resolve_preset(args) -> dict:
-    p = pipeline_preset(args.preset)
-    if args.seeds is not None:
-        try:
-            seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
-        except ValueError:
-            raise ConfigError(f"--seeds {args.seeds!r} must be comma-separated integers") from None
-        if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
-            raise ConfigError(f"--seeds {args.seeds!r} must list distinct seeds >= 0")
-        p["seeds"] = seeds
-    if args.jobs is not None:
-        if args.jobs < 1:
-            raise ConfigError(f"--jobs {args.jobs} must be >= 1")
-        p["jobs"] = args.jobs
-    return p
 
 
 def build(plan: Plan) -> tuple[dict[int, list[str]], str, str]:
@@ -76,18 +47,6 @@ def build(plan: Plan) -> tuple[dict[int, list[str]], str, str]:
         s: [plan.eval_student(e, m, s) for e in TRAIN_EVADERS for m in MODES] for s in seeds
     }
     return per_seed, plan.eval_reference(), plan.oracles()
-
-
-def run_pipeline(plan: Plan, args) -> dict:
-    t0 = time.perf_counter()
-    records = pipeline.run(plan.all(), args.cache, jobs=plan.p["jobs"], scheduler=args.scheduler)
-    sys.stderr.write(f"pipeline: {len(records)} stages in {time.perf_counter() - t0:.1f} s\n")
-    return records
-
-
-def write_command(out: Path, argv) -> None:
-    cmd = " ".join(["python -m", PROG.split()[-1], *map(shlex.quote, argv)])
-    (out / "command.txt").write_text(cmd + "\n")
 
 
 def matrix_plot(rows: list[dict], pursuers, evaders, path: Path, horizon: float) -> None:
@@ -250,7 +209,7 @@ def main(argv=None) -> int:
         ]
     )
     (out / "summary.md").write_text(text)
-    write_command(out, argv)
+    write_command(out, PROG, argv)
     print(text)
     return 0
 
