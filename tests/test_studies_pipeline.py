@@ -71,7 +71,7 @@ def test_processes_and_dask_give_the_inline_results(tmp_path):
     assert len(pids) >= 1 and str(__import__("os").getpid()) not in pids  # ran in workers
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(
-        n_workers=1, threads_per_worker=2, processes=False, dashboard_address=None
+        n_workers=1, threads_per_worker=2, processes=True, dashboard_address=None
     ) as cluster:
         dask = pipeline.run(
             diamond(tmp_path / "l3"),
@@ -79,5 +79,7 @@ def test_processes_and_dask_give_the_inline_results(tmp_path):
             scheduler=cluster.scheduler_address,
             say=quiet,
         )
+    dask_pids = {line.split()[1] for line in (tmp_path / "l3").read_text().splitlines()}
+    assert str(__import__("os").getpid()) not in dask_pids  # ran in the cluster's worker
     for name in inline:
         assert procs[name]["result"] == inline[name]["result"] == dask[name]["result"]
