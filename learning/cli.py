@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import json
 import sys
 from pathlib import Path
 
@@ -31,3 +32,36 @@ def add_run_arguments(ap: argparse.ArgumentParser) -> None:
 def overrides(args, names=RUN_OVERRIDES) -> dict:
     """The given options that were set on the command line."""
     return {k: getattr(args, k) for k in names if getattr(args, k) is not None}
+
+
+def last_row(history: list[dict]) -> list[str]:
+    """The numbers of the history's last row, as one JSON line."""
+    last = history[-1]
+    return [json.dumps({k: v for k, v in last.items() if isinstance(v, int | float)})]
+
+
+def run_training(ap, args, make_config, train, report=last_row) -> int:
+    """The tail of every training CLI: build the config (a bad value is one line on stderr and
+    exit 2), set the torch threads, train (resuming from the last checkpoint), then print
+    `report(history)` and the files written."""
+    import torch
+
+    from evaders.checks import ConfigError
+
+    try:
+        if args.threads < 1:
+            raise ConfigError(f"--threads {args.threads} must be >= 1")
+        cfg = make_config()
+    except (ConfigError, TypeError) as e:
+        sys.stderr.write(f"{ap.prog}: error: {e}\n")
+        return 2
+    torch.set_num_threads(args.threads)
+    try:
+        res = train(cfg, args.out, progress=not args.no_progress)
+    except ConfigError as e:
+        sys.stderr.write(f"{ap.prog}: error: {e}\n")
+        return 2
+    for line in report(res["history"]):
+        print(line)
+    print("wrote " + " and ".join(str(res[k]) for k in ("evader", "checkpoint") if res.get(k)))
+    return 0

@@ -16,7 +16,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -27,7 +26,7 @@ from torch import Tensor
 import evaders as evaders_pkg
 from evaders.checks import ConfigError, check_choice, check_int, check_number
 from learning import checkpoints, presets
-from learning.cli import OneLineParser, add_run_arguments, overrides
+from learning.cli import OneLineParser, add_run_arguments, overrides, run_training
 from learning.env import WorldConfig
 from learning.networks import ACTION_DIM, ActorCritic, NetConfig, student_obs_dim
 from learning.ppo import PPOConfig
@@ -221,19 +220,7 @@ def main(argv=None) -> int:
         evader=args.evader, arch=args.arch, kf_init=args.kf_init, seed=args.seed, device=args.device
     )
     over.update(overrides(args))
-    try:
-        if args.threads < 1:
-            raise ConfigError(f"--threads {args.threads} must be >= 1")
-        cfg = DirectPPOConfig.from_preset(args.preset, **over)
-        torch.set_num_threads(args.threads)
-        res = train(cfg, args.out, progress=not args.no_progress)
-    except (ConfigError, TypeError) as e:
-        sys.stderr.write(f"{ap.prog}: error: {e}\n")
-        return 2
-    last = res["history"][-1]
-    print(json.dumps({k: last[k] for k in last if isinstance(last[k], (int, float))}))
-    print(f"wrote {res['checkpoint']}")
-    return 0
+    return run_training(ap, args, lambda: DirectPPOConfig.from_preset(args.preset, **over), train)
 
 
 if __name__ == "__main__":

@@ -23,7 +23,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -32,7 +31,7 @@ import torch
 
 from evaders.checks import ConfigError, check_choice, check_int, check_number
 from learning import checkpoints, curves, presets
-from learning.cli import RUN_OVERRIDES, OneLineParser, add_run_arguments, overrides
+from learning.cli import RUN_OVERRIDES, OneLineParser, add_run_arguments, overrides, run_training
 from learning.networks import Student
 from learning.student import (
     GAME_TEACHER,
@@ -278,21 +277,19 @@ def main(argv=None) -> int:
         device=args.device,
     )
     over.update(overrides(args, RUN_OVERRIDES + ("lr", "chunk_steps")))
-    try:
-        if args.threads < 1:
-            raise ConfigError(f"--threads {args.threads} must be >= 1")
-        cfg = FinetuneConfig.from_preset(args.preset, **over)
-        torch.set_num_threads(args.threads)
-        res = finetune(cfg, args.out, progress=not args.no_progress)
-    except (ConfigError, TypeError) as e:
-        sys.stderr.write(f"{ap.prog}: error: {e}\n")
-        return 2
-    first, last = res["history"][0], res["history"][-1]
+    return run_training(
+        ap, args, lambda: FinetuneConfig.from_preset(args.preset, **over), finetune, before_after
+    )
+
+
+def before_after(history: list[dict]) -> list[str]:
+    """The un-adapted student's evaluation and the last one, as two JSON lines."""
+    first, last = history[0], history[-1]
     keep = ("iteration", "data_minutes", "wall_s", "eval_capture_rate", "eval_mean_ttc")
-    print(json.dumps({"before": {k: first[k] for k in keep if k in first}}))
-    print(json.dumps({"after": {k: last[k] for k in keep if k in last}}))
-    print(f"wrote {res['checkpoint']}")
-    return 0
+    return [
+        json.dumps({"before": {k: first[k] for k in keep if k in first}}),
+        json.dumps({"after": {k: last[k] for k in keep if k in last}}),
+    ]
 
 
 if __name__ == "__main__":

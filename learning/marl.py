@@ -31,7 +31,6 @@ import copy
 import dataclasses
 import json
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -44,7 +43,7 @@ from evaders.base import EvaderObs, WorldSpec
 from evaders.checks import ConfigError, check_int, check_number
 from evaders.marl import MarlActorConfig, MarlEvader, save_actor
 from learning import checkpoints, curves, presets
-from learning.cli import OneLineParser, add_run_arguments, overrides
+from learning.cli import OneLineParser, add_run_arguments, overrides, run_training
 from learning.env import PursuitEvasionEnv
 from learning.networks import EmpiricalNormalization, mlp
 from learning.ppo import PPO, PPOConfig, gaussian_log_prob
@@ -416,23 +415,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     over = dict(pursuer=str(args.pursuer), seed=args.seed, device=args.device)
     over.update(overrides(args))
-    try:
-        if args.threads < 1:
-            raise ConfigError(f"--threads {args.threads} must be >= 1")
-        cfg = MarlConfig.from_preset(args.preset, **over)
-    except (ConfigError, TypeError) as e:
-        sys.stderr.write(f"{ap.prog}: error: {e}\n")
-        return 2
-    torch.set_num_threads(args.threads)
-    try:
-        res = train(cfg, args.out, progress=not args.no_progress)
-    except ConfigError as e:
-        sys.stderr.write(f"{ap.prog}: error: {e}\n")
-        return 2
-    last = res["history"][-1]
-    print(json.dumps({k: last[k] for k in last if isinstance(last[k], (int, float))}))
-    print(f"wrote {res['evader']} and {res['checkpoint']}")
-    return 0
+    return run_training(ap, args, lambda: MarlConfig.from_preset(args.preset, **over), train)
 
 
 if __name__ == "__main__":

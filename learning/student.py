@@ -20,7 +20,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,7 +32,7 @@ import evaders as evaders_pkg
 from evaders.checks import ConfigError, check_choice, check_int, check_number
 from learning import checkpoints, curves, presets
 from learning import pursuers as pursuers_pkg
-from learning.cli import RUN_OVERRIDES, OneLineParser, add_run_arguments, overrides
+from learning.cli import RUN_OVERRIDES, OneLineParser, add_run_arguments, overrides, run_training
 from learning.env import PursuitEvasionEnv, WorldConfig
 from learning.features import ActionScale, rel_features, var_features
 from learning.networks import Student, StudentNetConfig
@@ -462,19 +461,7 @@ def main(argv=None) -> int:
         teacher=args.teacher, mode=args.mode, evader=args.evader, seed=args.seed, device=args.device
     )
     over.update(overrides(args, RUN_OVERRIDES + ("beta_start", "beta_end", "beta_decay")))
-    try:
-        if args.threads < 1:
-            raise ConfigError(f"--threads {args.threads} must be >= 1")
-        cfg = StudentConfig.from_preset(args.preset, **over)
-    except (ConfigError, TypeError) as e:
-        sys.stderr.write(f"{ap.prog}: error: {e}\n")
-        return 2
-    torch.set_num_threads(args.threads)
-    res = train(cfg, args.out, progress=not args.no_progress)
-    last = res["history"][-1]
-    print(json.dumps({k: last[k] for k in last if isinstance(last[k], (int, float))}))
-    print(f"wrote {res['checkpoint']}")
-    return 0
+    return run_training(ap, args, lambda: StudentConfig.from_preset(args.preset, **over), train)
 
 
 if __name__ == "__main__":

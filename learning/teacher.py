@@ -18,7 +18,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,7 +30,7 @@ import evaders as evaders_pkg
 from evaders.base import Evader
 from evaders.checks import ConfigError, check_choice, check_int, check_number
 from learning import checkpoints, curves, presets
-from learning.cli import OneLineParser, add_run_arguments, overrides
+from learning.cli import OneLineParser, add_run_arguments, overrides, run_training
 from learning.env import PursuitEvasionEnv, WorldConfig
 from learning.features import ActionScale, future_features, rel_features
 from learning.networks import ARCHS, ActorCritic, NetConfig
@@ -439,23 +438,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     over = dict(evader=args.evader, arch=args.arch, seed=args.seed, device=args.device)
     over.update(overrides(args))
-    try:
-        if args.threads < 1:
-            raise ConfigError(f"--threads {args.threads} must be >= 1")
-        cfg = TeacherConfig.from_preset(args.preset, **over)
-    except (ConfigError, TypeError) as e:
-        sys.stderr.write(f"{ap.prog}: error: {e}\n")
-        return 2
-    torch.set_num_threads(args.threads)
-    try:
-        res = train(cfg, args.out, progress=not args.no_progress)
-    except ConfigError as e:
-        sys.stderr.write(f"{ap.prog}: error: {e}\n")
-        return 2
-    last = res["history"][-1]
-    print(json.dumps({k: last[k] for k in last if isinstance(last[k], (int, float))}))
-    print(f"wrote {res['checkpoint']}")
-    return 0
+    return run_training(ap, args, lambda: TeacherConfig.from_preset(args.preset, **over), train)
 
 
 if __name__ == "__main__":
