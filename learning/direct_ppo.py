@@ -14,7 +14,6 @@ teacher). Rewards, PPO, segments, checkpoints, resume and curves are learning.te
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -39,7 +38,10 @@ OBS_DIM = student_obs_dim("partial")  # KF mean (4), log-variance (3), detected 
 
 
 @dataclass(frozen=True)
-class DirectPPOConfig:
+class DirectPPOConfig(presets.PresetConfig):
+    PRESETS = presets.DIRECT_PPO
+    NESTED = ("net", "ppo")
+
     evader: str = "random"
     arch: str = "feedforward"  # "feedforward" or "recurrent"
     seed: int = 0
@@ -81,22 +83,7 @@ class DirectPPOConfig:
                 f"{c}.ppo.minibatches = {self.ppo.minibatches} exceeds the rollout's "
                 f"{'environments' if self.arch == 'recurrent' else 'samples'}"
             )
-        if self.device.startswith("cuda") and not torch.cuda.is_available():
-            raise ConfigError(f"{c}.device = {self.device!r} but no CUDA device is available")
-
-    def to_dict(self) -> dict:
-        return json.loads(json.dumps(dataclasses.asdict(self)))
-
-    @classmethod
-    def from_dict(cls, d: dict) -> DirectPPOConfig:
-        return cls(**d)
-
-    @classmethod
-    def from_preset(cls, name: str = "quick", **overrides) -> DirectPPOConfig:
-        d = presets.preset(presets.DIRECT_PPO, name, "DirectPPOConfig")
-        for k in ("net", "ppo"):
-            d[k] = {**d.get(k, {}), **overrides.pop(k, {})}
-        return cls(**{**d, **overrides})
+        presets.check_device(c, self.device)
 
     def world(self, seed: int, num_envs: int | None = None) -> WorldConfig:
         return WorldConfig(

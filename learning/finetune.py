@@ -48,7 +48,10 @@ SUPERVISIONS = ("auto", "latent", "action")
 
 
 @dataclass(frozen=True)
-class FinetuneConfig:
+class FinetuneConfig(presets.PresetConfig):
+    PRESETS = presets.FINETUNE
+    NESTED = ()
+
     student: str = ""  # a student checkpoint path
     evader: str = "dubins"
     seed: int = 0
@@ -81,8 +84,7 @@ class FinetuneConfig:
         check_int(c, "eval_ics", self.eval_ics, 1)
         check_int(c, "checkpoint_every", self.checkpoint_every, 1)
         check_number(c, "max_minutes", self.max_minutes, 0.0, math.inf)
-        if self.device.startswith("cuda") and not torch.cuda.is_available():
-            raise ConfigError(f"{c}.device = {self.device!r} but no CUDA device is available")
+        presets.check_device(c, self.device)
         # the student (and through it its teacher) is checked now, before any training
         _, scfg = load_student(self.student, f"{c}.student")
         if self.supervision == "latent" and not teacher_has_latent(scfg):
@@ -104,17 +106,6 @@ class FinetuneConfig:
         return dataclasses.replace(
             scfg, evader=self.evader, evader_params=dict(self.evader_params), device=self.device
         )
-
-    def to_dict(self) -> dict:
-        return json.loads(json.dumps(dataclasses.asdict(self)))
-
-    @classmethod
-    def from_dict(cls, d: dict) -> FinetuneConfig:
-        return cls(**d)
-
-    @classmethod
-    def from_preset(cls, name: str = "quick", **overrides) -> FinetuneConfig:
-        return cls(**{**presets.preset(presets.FINETUNE, name, "FinetuneConfig"), **overrides})
 
 
 def teacher_has_latent(scfg: StudentConfig) -> bool:

@@ -29,7 +29,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -61,7 +60,10 @@ PAPER_MILESTONES = tuple(m / 4001 for m in (1800, 2000, 2400, 2800, 3100, 3800))
 
 
 @dataclass(frozen=True)
-class MarlConfig:
+class MarlConfig(presets.PresetConfig):
+    PRESETS = presets.MARL
+    NESTED = ("actor", "ppo")
+
     pursuer: str = ""  # a teacher checkpoint (learning.teacher), trained vs random
     seed: int = 0
     num_envs: int = 1024
@@ -119,24 +121,9 @@ class MarlConfig:
             raise ConfigError(
                 f"{c}.ppo.minibatches = {self.ppo.minibatches} exceeds the rollout's samples"
             )
-        if self.device.startswith("cuda") and not torch.cuda.is_available():
-            raise ConfigError(f"{c}.device = {self.device!r} but no CUDA device is available")
+        presets.check_device(c, self.device)
         # the frozen pursuer: fails now, naming the field, if missing or not a teacher
         load_teacher(self.pursuer, f"{c}.pursuer")
-
-    def to_dict(self) -> dict:
-        return json.loads(json.dumps(dataclasses.asdict(self)))
-
-    @classmethod
-    def from_dict(cls, d: dict) -> MarlConfig:
-        return cls(**d)
-
-    @classmethod
-    def from_preset(cls, name: str = "quick", **overrides) -> MarlConfig:
-        d = presets.preset(presets.MARL, name, "MarlConfig")
-        for k in ("actor", "ppo"):
-            d[k] = {**d.get(k, {}), **overrides.pop(k, {})}
-        return cls(**{**d, **overrides})
 
     @property
     def first_speed(self) -> float:

@@ -4,6 +4,9 @@ sizes, for a GPU). A preset is only a set of config values; any field can still 
 
 from __future__ import annotations
 
+import dataclasses
+import json
+
 from evaders.checks import ConfigError
 
 PRESETS = ("smoke", "quick", "paper")
@@ -164,3 +167,45 @@ def preset(table: dict, name: str, owner: str) -> dict:
     if name not in table:
         raise ConfigError(f"{owner}.preset = {name!r} is not one of {', '.join(PRESETS)}")
     return {k: dict(v) if isinstance(v, dict) else v for k, v in table[name].items()}
+
+
+class PresetConfig:
+    """What every training config dataclass shares: JSON round trips and presets.
+
+    A subclass sets `PRESETS` (its table above) and `NESTED` (the fields that are config
+    dataclasses themselves, whose preset values an override updates rather than replaces).
+    """
+
+    PRESETS: dict = {}
+    NESTED: tuple[str, ...] = ()
+
+    def to_dict(self) -> dict:
+        return json.loads(json.dumps(dataclasses.asdict(self)))
+
+    @classmethod
+    def from_dict(cls, d: dict):
+        return cls(**d)
+
+    @classmethod
+    def preset_values(cls, name: str = "quick", **overrides) -> dict:
+        """The preset's field values with the overrides applied, as plain data."""
+        d = preset(cls.PRESETS, name, cls.__name__)
+        for k in cls.NESTED:
+            if k in overrides:
+                d[k] = {**d.get(k, {}), **overrides.pop(k)}
+        d.update(overrides)
+        unknown = sorted(set(d) - {f.name for f in dataclasses.fields(cls)})
+        if unknown:
+            raise ConfigError(f"{cls.__name__} has no field(s) {', '.join(unknown)}")
+        return d
+
+    @classmethod
+    def from_preset(cls, name: str = "quick", **overrides):
+        return cls(**cls.preset_values(name, **overrides))
+
+
+def check_device(owner: str, device: str) -> None:
+    import torch
+
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise ConfigError(f"{owner}.device = {device!r} but no CUDA device is available")

@@ -18,7 +18,6 @@ Checkpoints and resume follow learning.teacher (segments seeded from (seed, segm
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -49,7 +48,10 @@ GAME_TEACHER = "game"  # the HJI game pursuer of learning.pursuers, instead of a
 
 
 @dataclass(frozen=True)
-class StudentConfig:
+class StudentConfig(presets.PresetConfig):
+    PRESETS = presets.STUDENT
+    NESTED = ("net",)
+
     teacher: str = GAME_TEACHER  # a teacher checkpoint path, or "game"
     mode: str = "partial"  # "full": true relative state; "partial": KF estimate, limited FOV
     evader: str = ""  # "": the teacher's evader ("game" for the game teacher)
@@ -99,8 +101,7 @@ class StudentConfig:
         check_number(c, "max_minutes", self.max_minutes, 0.0, math.inf)
         if isinstance(self.net, dict):
             object.__setattr__(self, "net", StudentNetConfig(**self.net))
-        if self.device.startswith("cuda") and not torch.cuda.is_available():
-            raise ConfigError(f"{c}.device = {self.device!r} but no CUDA device is available")
+        presets.check_device(c, self.device)
         # the teacher is checked now, so a bad pointer fails before any training
         if self.teacher == GAME_TEACHER:
             tcfg = None
@@ -123,19 +124,6 @@ class StudentConfig:
     @property
     def teacher_config(self):
         return None if self.teacher == GAME_TEACHER else load_teacher(self.teacher)[1]
-
-    def to_dict(self) -> dict:
-        return json.loads(json.dumps(dataclasses.asdict(self)))
-
-    @classmethod
-    def from_dict(cls, d: dict) -> StudentConfig:
-        return cls(**d)
-
-    @classmethod
-    def from_preset(cls, name: str = "quick", **overrides) -> StudentConfig:
-        d = presets.preset(presets.STUDENT, name, "StudentConfig")
-        d["net"] = {**d.get("net", {}), **overrides.pop("net", {})}
-        return cls(**{**d, **overrides})
 
     def sensing(self) -> SensingConfig | None:
         return (

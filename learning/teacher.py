@@ -16,7 +16,6 @@ boundary with exactly the state an uninterrupted run has there, and ends with th
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -52,7 +51,10 @@ def check_evader(owner: str, name: str) -> str:
 
 
 @dataclass(frozen=True)
-class TeacherConfig:
+class TeacherConfig(presets.PresetConfig):
+    PRESETS = presets.TEACHER
+    NESTED = ("net", "ppo")
+
     evader: str = "random"
     arch: str = "lookahead"
     seed: int = 0
@@ -94,22 +96,7 @@ class TeacherConfig:
                 f"{c}.ppo.minibatches = {self.ppo.minibatches} exceeds the rollout's "
                 f"{'environments' if self.arch == 'lookback' else 'samples'}"
             )
-        if self.device.startswith("cuda") and not torch.cuda.is_available():
-            raise ConfigError(f"{c}.device = {self.device!r} but no CUDA device is available")
-
-    def to_dict(self) -> dict:
-        return json.loads(json.dumps(dataclasses.asdict(self)))
-
-    @classmethod
-    def from_dict(cls, d: dict) -> TeacherConfig:
-        return cls(**d)
-
-    @classmethod
-    def from_preset(cls, name: str = "quick", **overrides) -> TeacherConfig:
-        d = presets.preset(presets.TEACHER, name, "TeacherConfig")
-        for k in ("net", "ppo"):
-            d[k] = {**d.get(k, {}), **overrides.pop(k, {})}
-        return cls(**{**d, **overrides})
+        presets.check_device(c, self.device)
 
     def world(self, seed: int, num_envs: int | None = None) -> WorldConfig:
         return WorldConfig(

@@ -10,11 +10,9 @@ The game "teacher" is the HJI game pursuer itself (no training); its students le
 
 from __future__ import annotations
 
-from learning import presets as lp
 from learning.student import StudentConfig
 from learning.teacher import TeacherConfig
 from studies.pipeline import Stage
-from studies.stages import values_of
 
 TRAIN_EVADERS = ("random", "marl", "game")
 TEST_EVADERS = ("random", "marl", "game", "dubins", "fov-evader")
@@ -51,9 +49,7 @@ class Plan:
         if evader == "game":
             return None
         name, over = self.p["teacher"]
-        values = values_of(
-            TeacherConfig, lp.TEACHER, name, "TeacherConfig", {**over, "evader": evader}
-        )
+        values = TeacherConfig.preset_values(name, **{**over, "evader": evader})
         values["seed"] = seed
         needs = {"tube": "tube"}
         if evader == "marl":
@@ -66,14 +62,13 @@ class Plan:
         from learning.marl import MarlConfig
 
         name, over = self.p["marl"]
-        values = values_of(MarlConfig, lp.MARL, name, "MarlConfig", {**over, "seed": MARL_SEED})
-        values.pop("pursuer", None)
+        values = MarlConfig.preset_values(name, **{**over, "seed": MARL_SEED})
         needs = {"teacher": self.teacher("random", MARL_SEED)}
         return self._add(Stage("marl", S + "marl", {"values": values}, needs))
 
     def student(self, evader: str, mode: str, seed: int) -> str:
         name, over = self.p["student"]
-        values = values_of(StudentConfig, lp.STUDENT, name, "StudentConfig", over)
+        values = StudentConfig.preset_values(name, **over)
         values.update(mode=mode, seed=seed, evader=evader)
         needs = {"tube": "tube"}
         t = self.teacher(evader, seed)
@@ -125,7 +120,7 @@ class Plan:
         from learning.finetune import FinetuneConfig
 
         name, over = self.p["finetune"]
-        values = values_of(FinetuneConfig, lp.FINETUNE, name, "FinetuneConfig", over)
+        values = FinetuneConfig.preset_values(name, **over)
         values.update(seed=seed, evader=new_evader, eval_ics=self.p["ics"])
         needs = {"tube": "tube", "student": self.student(evader, "partial", seed)}
         if new_evader == "marl":
@@ -143,7 +138,7 @@ class Plan:
         from learning.direct_ppo import DirectPPOConfig
 
         name, over = self.p["direct_ppo"]
-        values = values_of(DirectPPOConfig, lp.DIRECT_PPO, name, "DirectPPOConfig", over)
+        values = DirectPPOConfig.preset_values(name, **over)
         values.update(seed=seed, evader=evader)
         needs = {"tube": "tube"}
         if evader == "marl":

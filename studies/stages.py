@@ -7,7 +7,6 @@ runs it with resume, and returns a small JSON summary. Outputs stay in `out`.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from pathlib import Path
 
@@ -163,21 +162,6 @@ def _nanmean(a) -> float:
 def _last(history: list[dict]) -> dict:
     last = history[-1] if history else {}
     return {k: v for k, v in last.items() if isinstance(v, int | float) and math.isfinite(v)}
-
-
-def values_of(cls, table: dict, preset: str, owner: str, overrides: dict) -> dict:
-    """A config class's field values for a learning preset plus overrides (nested dicts such as
-    net and ppo are merged), as JSON data for a stage config."""
-    from learning import presets
-
-    d = presets.preset(table, preset, owner)
-    for k, v in overrides.items():
-        d[k] = {**d.get(k, {}), **v} if isinstance(v, dict) and isinstance(d.get(k), dict) else v
-    names = {f.name for f in dataclasses.fields(cls)}
-    unknown = sorted(set(d) - names)
-    if unknown:
-        raise ValueError(f"{owner} has no field(s) {', '.join(unknown)}")
-    return d
 
 
 def finetune(config: dict, out: Path, inputs: dict) -> dict:
