@@ -12,6 +12,7 @@ import xarray as xr
 from studies.stages import EVAL_FILE
 
 VARS = ("captured", "time_to_capture", "min_distance")
+ORACLE_VARS = ("hji_time", "hji_in_grid", "clairvoyant_time")
 
 
 def load(record: Mapping) -> xr.Dataset:
@@ -34,12 +35,7 @@ def gather(
     for seed, names in per_seed.items():
         parts = [load(records[n])[list(VARS)] for n in names] + common
         by_seed.append(xr.concat(parts, "pursuer", join="outer").expand_dims(seed=[seed]))
-    first = load(records[(list(per_seed.values())[0] or shared)[0]])
-    ds = xr.concat(by_seed, "seed", join="outer")
-    ds.attrs.update(first.attrs)
+    ds = xr.concat(by_seed, "seed", join="outer")  # attrs: the first evaluation's
     if oracles is not None:
-        o = load(records[oracles])
-        ds["hji_time"] = o.hji_time
-        ds["hji_in_grid"] = o.hji_in_grid
-        ds["clairvoyant_time"] = o.clairvoyant_time
+        ds = ds.merge(load(records[oracles])[list(ORACLE_VARS)], join="left")
     return ds

@@ -108,7 +108,6 @@ def evaluate(config: dict, out: Path, inputs: dict) -> dict:
 
     ps = [pursuer_factory(p, config, inputs) for p in config["pursuers"]]
     params = {e: _evader_params(e, config, inputs) for e in config["evaders"]}
-    params["game"] = dict(config.get("game", {}), progress=False)
     world = _world(any(p["kind"] == "teacher" for p in config["pursuers"]))
     ds = run_eval(ps, config["evaders"], config["ics"], 0, world=world, params=params)
     write_netcdf(ds, out / EVAL_FILE)
@@ -137,8 +136,7 @@ def oracles(config: dict, out: Path, inputs: dict) -> dict:
         clairvoyant=True,
         hji=True,
     )
-    keep = ["hji_time", "hji_in_grid", "clairvoyant_time"]
-    write_netcdf(ds[keep], out / EVAL_FILE)
+    write_netcdf(ds[["hji_time", "hji_in_grid", "clairvoyant_time"]], out / EVAL_FILE)
     return {
         "hji_mean_s": _nanmean(ds.hji_time.values),
         **{
