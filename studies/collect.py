@@ -37,5 +37,5 @@ def gather(
         by_seed.append(xr.concat(parts, "pursuer", join="outer").expand_dims(seed=[seed]))
     ds = xr.concat(by_seed, "seed", join="outer")  # attrs: the first evaluation's
     if oracles is not None:
-        ds = ds.merge(load(records[oracles])[list(ORACLE_VARS)], join="left")
+        ds = ds.merge(load(records[oracles])[list(ORACLE_VARS)], join="left", compat="override")
     return ds
