@@ -9,6 +9,12 @@ training. Each row is timed in `repeats` bursts of about `seconds` under torch.i
 the best burst is reported (the machine is shared) with the median beside it. Writes
 results/benchmarks/world.md and world.json.
 
+The game evader's rows run with GamePolicy's fused backend and, as the reference measured in
+the same run, its JAX backend; their ratio is printed. Random pursuer commands let many evaders
+leave the value grid, where the game evader flees radially without reading the tube, so each
+game row reports the share of evader states on the grid, and one more row chases with pure
+pursuit (its commands computed in the loop), which keeps most evaders on it.
+
 Targets (issue 3): >= 1e7 steps/s for the random evader without sensing; >= 2e6 for the game
 evader with sensing.
 """
@@ -23,36 +29,62 @@ import time
 import torch
 
 from benchmarks.report import machine, write
+from evaders.game import in_grid
+from learning import pursuers
 from learning.env import PursuitEvasionEnv, WorldConfig
 from learning.sensing import SensingConfig
 
 
 def measure(
-    evader: str, sensing: bool, future: int, envs: int, seconds: float, repeats: int, **params
+    evader: str,
+    sensing: bool,
+    future: int,
+    envs: int,
+    seconds: float,
+    repeats: int,
+    pursuer: str = "random",
+    **params,
 ) -> dict:
     cfg = WorldConfig(num_envs=envs, future_steps=future, stagger_start=True)
     env = PursuitEvasionEnv(cfg, evader, sensing=SensingConfig() if sensing else None, **params)
-    env.reset()
-    g = torch.Generator().manual_seed(0)
-    lo, hi = torch.tensor([0.0, -2.0]), torch.tensor([3.0, 2.0])
-    actions = lo + (hi - lo) * torch.rand(16, envs, 2, generator=g)
-    rates = []
+    obs = env.reset()
+    if pursuer == "random":
+        g = torch.Generator().manual_seed(0)
+        lo, hi = torch.tensor([0.0, -2.0]), torch.tensor([3.0, 2.0])
+        pool = lo + (hi - lo) * torch.rand(16, envs, 2, generator=g)
+
+        def act(i, obs):
+            return pool[i % 16]
+    else:
+        chaser = pursuers.make(pursuer)
+        chaser.bind(cfg)
+
+        def act(i, obs):
+            return chaser.act(obs)
+
+    rates, on_grid = [], []
+    extent = getattr(env.evader, "solve_config", None)
     with torch.inference_mode():
         for i in range(10):  # warm-up
-            env.step(actions[i % 16])
+            obs, *_ = env.step(act(i, obs))
         for _ in range(repeats):
             steps, start = 0, time.perf_counter()
             while True:
                 for i in range(10):
-                    env.step(actions[i])
+                    obs, *_ = env.step(act(i, obs))
                 steps += 10
                 took = time.perf_counter() - start
                 if took >= seconds:
                     break
             rates.append(steps * envs / took)
+            if extent is not None:  # outside the timing
+                on_grid.append(float(in_grid(env.rel, extent.extent).float().mean()))
     best = max(rates)
     return {
         "evader": evader,
+        "backend": extent.backend if extent is not None else "",
+        "pursuer": pursuer,
+        "on_grid": round(statistics.mean(on_grid), 3) if on_grid else None,
         "sensing": sensing,
         "future_steps": future,
         "envs": envs,
@@ -74,22 +106,29 @@ def markdown(rows: list[dict], args) -> str:
         "pursuer commands from a fixed pool of random actions; staggered episode starts, so "
         "environments reset every step.",
         "",
-        "| evader | sensing | privileged future | envs | steps/s (best) | steps/s (median) "
-        "| us per batched step |",
-        "|---|---|---|---|---|---|---|",
+        "| evader | policy backend | pursuer | evader states on the grid | sensing "
+        "| privileged future | envs | steps/s (best) | steps/s (median) | us per batched step "
+        "| vs the JAX backend |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        grid = f"{100 * r['on_grid']:.0f} %" if r["on_grid"] is not None else ""
+        ratio = f"{r['speedup_vs_jax']:.2f}x" if r.get("speedup_vs_jax") else ""
         lines.append(
-            f"| {r['evader']} | {'FOV + KF' if r['sensing'] else 'none'} | "
+            f"| {r['evader']} | {r['backend']} | {r['pursuer']} | {grid} | "
+            f"{'FOV + KF' if r['sensing'] else 'none'} | "
             f"{r['future_steps'] or 'off'} | {r['envs']} | {r['steps_per_s']:.3g} | "
-            f"{r['steps_per_s_median']:.3g} | {r['us_per_batched_step']:g} |"
+            f"{r['steps_per_s_median']:.3g} | {r['us_per_batched_step']:g} | {ratio} |"
         )
     lines += [
         "",
         "Targets (issue 3): >= 1e7 steps/s for the random evader without sensing; >= 2e6 for the "
-        "game evader with sensing. The game evader queries the value tube once per "
-        "step (hjreach's GamePolicy, JAX); with a privileged future it "
-        "also rolls its policy out 8 steps with the pursuer held still (8 more queries).",
+        "game evader with sensing (the rows with random pursuer commands). The game evader "
+        "queries the value tube once per step (hjreach's GamePolicy; `fused` is its numba "
+        "kernel, `jax` the reference); off the grid it flees radially without a lookup. With a "
+        "privileged future it also rolls its policy out 8 steps with the pursuer held still "
+        "(8 more queries). The last column divides each fused row's best rate by the JAX row "
+        "of the same setting, measured in the same run.",
         "",
     ]
     return "\n".join(lines)
@@ -118,17 +157,39 @@ def main(argv=None) -> int:
         ("random", True, 8),
         ("dubins", True, 8),
     ]
+    plan = [(*p, "random", None) for p in plan]
     if not args.no_game:
-        plan += [("game", False, 0), ("game", True, 0), ("game", True, 8)]
+        for backend in ("fused", "jax"):
+            plan += [
+                ("game", False, 0, "random", backend),
+                ("game", True, 0, "random", backend),
+                ("game", True, 0, "pure-pursuit", backend),
+                ("game", True, 8, "random", backend),
+            ]
     rows = []
-    for evader, sensing, future in plan:
-        params = {"progress": False} if evader == "game" else {}
-        row = measure(evader, sensing, future, args.envs, args.seconds, args.repeats, **params)
+    for evader, sensing, future, pursuer, backend in plan:
+        params = {"progress": False, "backend": backend} if evader == "game" else {}
+        row = measure(
+            evader, sensing, future, args.envs, args.seconds, args.repeats, pursuer, **params
+        )
         print(
-            f"{evader:8s} sensing={sensing!s:5s} future={future}: "
-            f"{row['steps_per_s']:.3g} steps/s (median {row['steps_per_s_median']:.3g})"
+            f"{evader:8s} {backend or '':5s} pursuer={pursuer:12s} sensing={sensing!s:5s} "
+            f"future={future}: {row['steps_per_s']:.3g} steps/s "
+            f"(median {row['steps_per_s_median']:.3g})"
         )
         rows.append(row)
+    setting = ("sensing", "future_steps", "pursuer")
+    jax_rate = {
+        tuple(r[k] for k in setting): r["steps_per_s"] for r in rows if r["backend"] == "jax"
+    }
+    for r in rows:
+        ref = jax_rate.get(tuple(r[k] for k in setting)) if r["backend"] == "fused" else None
+        if ref:
+            r["speedup_vs_jax"] = round(r["steps_per_s"] / ref, 3)
+            print(
+                f"fused / jax, {', '.join(f'{k}={r[k]}' for k in setting)}: "
+                f"{r['speedup_vs_jax']:.2f}x"
+            )
     write("world", rows, markdown(rows, args))
     return 0
 

@@ -6,9 +6,11 @@ minutes for the default 101 x 101 x 64 grid on 2 cores), and kept in memory per 
 t the evader plays argmax_ue min_up grad V . f at its relative state (the pursuer's frame, the
 game's state) with time-to-go T - t.
 
-Controls come from hjreach.policy.GamePolicy (JAX, DLPack in and out). A torch port of its
-lookup was tried and was 2-4x slower on this CPU: XLA fuses the 16-corner gather with its
-weights, torch materialises (N, 16, 3) temporaries.
+Controls come from hjreach.policy.GamePolicy. With its fused backend (numba) one compiled loop
+over the batch both looks up the tube and applies the fallback below, so states off the grid
+cost no table reads; with the JAX backend the fallback is applied in torch afterwards (the
+reference, tests/test_evaders_game.py compares the two). A torch port of the lookup was tried
+and was 2-4x slower on this CPU than JAX: torch materialises (N, 16, 3) temporaries.
 
 Fallback off the grid: where |px| or |py| exceeds the grid's extent the tube says nothing
 useful (hjreach projects onto the box), so the evader flees radially at full speed, which is
@@ -36,7 +38,7 @@ ACCURACIES = ("low", "medium", "high", "very_high")
 
 @dataclass(frozen=True)
 class GameSolveConfig:
-    """How the value tube is solved (the disk cache key hashes these) and read (the last two)."""
+    """How the value tube is solved (the disk cache key hashes these) and read (the last four)."""
 
     shape: tuple[int, int, int] = (101, 101, 64)
     extent: float = 15.0  # [m] the grid spans [-extent, extent]^2 x [-pi, pi)
@@ -47,6 +49,9 @@ class GameSolveConfig:
     tie_tol: float = 1e-3
     time_optimal: bool = True  # GamePolicy's costate at T(x) inside the tube (see hjreach.policy)
     hold: float = 0.2  # [s] inputs held this long land on switching surfaces; 0 = pure bang-bang
+    # GamePolicy's kernel: "fused" (numba, ~3x faster) or "jax"; they agree to round-off only,
+    # so trained agents differ and the studies record the backend in their stage keys
+    backend: str = "fused"
 
     def __post_init__(self) -> None:
         c = "GameSolveConfig"
@@ -62,6 +67,7 @@ class GameSolveConfig:
         check_choice(c, "dissipation", self.dissipation, ("global", "local", "local_local"))
         check_number(c, "tie_tol", self.tie_tol, 0.0, 1.0)
         check_number(c, "hold", self.hold, 0.0, 1e3)
+        check_choice(c, "backend", self.backend, ("fused", "jax"))
 
 
 def _symmetric_w(who: str, limits: UnicycleLimits) -> float:
@@ -122,6 +128,7 @@ def _solved(pursuer, evader, capture_radius, horizon_s, config, progress) -> tup
             tie_tol=config.tie_tol,
             time_optimal=config.time_optimal,
             hold=config.hold or None,
+            backend=config.backend,
         )
         _SOLVED[memo] = (policy, key, ds)
     return _SOLVED[memo]
@@ -170,9 +177,23 @@ class GameEvader(ReactiveEvader):
         )
 
     def policy_fn(self, rel: Tensor, time_to_go: Tensor, dt: float) -> Tensor:
+        if self.hj.backend == "fused" and rel.device.type == "cpu":
+            return self._fused_policy(rel, time_to_go, dt)
         u = self.hj.evader(rel, time_to_go.clamp(min=0.0)).to(rel.dtype)
         inside = in_grid(rel, self.solve_config.extent).unsqueeze(-1)
         return torch.where(inside, u, flee_radially(rel, self.spec.limits, dt))
+
+    def _fused_policy(self, rel: Tensor, time_to_go: Tensor, dt: float) -> Tensor:
+        from evaders.game_fused import evader_controls
+
+        lim = self.spec.limits
+        x = rel.detach().to(torch.float32).contiguous().numpy()
+        tau = time_to_go.detach().to(torch.float32).expand(rel.shape[0]).contiguous().numpy()
+        out = np.empty((x.shape[0], 2), np.float32)
+        evader_controls(
+            x, tau, self.hj._fused.tables, self.solve_config.extent, lim.v_max, lim.w, dt, out
+        )
+        return torch.from_numpy(out).to(rel.dtype)
 
     def policy(self, obs: EvaderObs) -> Tensor:
         return self.policy_fn(obs.rel_evader, obs.time_to_go, obs.dt)

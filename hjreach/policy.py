@@ -41,6 +41,10 @@ class GamePolicy:
 
     `fast` (default) evaluates the held check of all components in one gather; False keeps one
     gather per component (the reference; the controls are the same, tests/test_hj_policy.py).
+
+    `backend`: "jax" (any game), "fused" (hjreach.fused, a compiled per-query loop for
+    `RelativeUnicycleGame`, about 3x faster on a CPU; needs numba) or "auto" (default: fused
+    where it applies, else jax). The two agree to float32 round-off (tests/test_hj_fused.py).
     """
 
     def __init__(
@@ -50,6 +54,7 @@ class GamePolicy:
         time_optimal: bool = True,
         hold: float | None = None,
         fast: bool = True,
+        backend: str = "auto",
     ):
         config = json.loads(solution.attrs["config"])
         self.game = system_from_config(config["game"])
@@ -72,16 +77,25 @@ class GamePolicy:
         self._ttr = jax.jit(self._ttr_impl)
         roles = dict(zip(self.game.player_names, (0, 1), strict=True))
         self._roles = roles
+        self._fused = _fused_kernel(self, backend)
+
+    @property
+    def backend(self) -> str:
+        return "jax" if self._fused is None else "fused"
 
     # -- public API ----------------------------------------------------------------------------
     def controls(self, states, time_to_go):
         """Both players' optimal inputs, each (..., m), at states (..., n)."""
+        if self._fused is not None:
+            return self._fused_controls(states, time_to_go, 2)
         x, like = _to_jax(states)
         tau = jnp.broadcast_to(_to_jax(time_to_go)[0], x.shape[:-1])
         u, d = self._controls(self.gradients, self._ttr_table, self.times, x, tau)
         return _like(u, like), _like(d, like)
 
     def _one(self, role: int, states, time_to_go):
+        if self._fused is not None:
+            return self._fused_controls(states, time_to_go, role)[role]
         x, like = _to_jax(states)
         tau = jnp.broadcast_to(_to_jax(time_to_go)[0], x.shape[:-1])
         out = self._controls(self.gradients, self._ttr_table, self.times, x, tau, only=role)
@@ -111,6 +125,13 @@ class GamePolicy:
     def contains(self, states):
         x, like = _to_jax(states)
         return _like(self.grid.contains(x), like)
+
+    def _fused_controls(self, states, time_to_go, want: int):
+        x, like = _to_numpy(states)
+        tau, _ = _to_numpy(time_to_go)
+        shape = x.shape[:-1]
+        u, d = self._fused(x.reshape(-1, x.shape[-1]), np.broadcast_to(tau, shape).ravel(), want)
+        return tuple(_numpy_like(a.reshape(shape + a.shape[-1:]), like) for a in (u, d))
 
     # -- jitted kernels ----------------------------------------------------------------------------
     def _time_weights(self, times, tau):
@@ -232,6 +253,41 @@ class GamePolicy:
     def _ttr_impl(self, table, x):
         t = self.grid.interpolate(table, x)
         return jnp.where(t > self.horizon, jnp.inf, t)
+
+
+def _fused_kernel(policy: GamePolicy, backend: str):
+    if backend not in ("auto", "jax", "fused"):
+        raise ValueError(f"backend must be 'auto', 'jax' or 'fused', got {backend!r}")
+    if backend == "jax":
+        return None
+    from hjreach import fused
+
+    why = fused.unsupported(policy.game, policy.grid)
+    if why is None:
+        return fused.UnicycleKernel(policy)
+    if backend == "fused":
+        raise ValueError(f"backend 'fused' does not apply: {why}")
+    return None
+
+
+def _to_numpy(x):
+    """(float32 numpy array, kind) without a copy for CPU tensors and arrays."""
+    module = type(x).__module__.split(".")[0]
+    if module == "torch":
+        t = x.detach().to(sys.modules["torch"].float32)
+        return t.cpu().numpy(), ("torch", t.device)
+    if isinstance(x, jax.Array):
+        return np.asarray(x, np.float32), ("jax", None)
+    return np.asarray(x, np.float32), ("numpy", None)
+
+
+def _numpy_like(y: np.ndarray, like):
+    kind, device = like
+    if kind == "torch":
+        return sys.modules["torch"].from_numpy(y).to(device)
+    if kind == "jax":
+        return jnp.asarray(y)
+    return y
 
 
 def _to_jax(x):

@@ -3,14 +3,17 @@
 
 Each names the learning preset of every trained component (learning/presets.py) and its
 overrides, the seeds, the evaluation ICs and the game's value-tube solve parameters
-(evaders.game.GameSolveConfig; {} = the default 101 x 101 x 64 tube).
+(evaders.game.GameSolveConfig; no shape = the default 101 x 101 x 64 tube). The game's
+policy backend is named rather than left to its default: the fused and JAX kernels agree only to
+round-off, so the stage keys must change with it.
 """
 
 from __future__ import annotations
 
 from evaders.checks import ConfigError
 
-SMOKE_GAME = dict(shape=[31, 31, 16], extent=10.0, accuracy="low", save_every=1.0)
+GAME = dict(backend="fused")
+SMOKE_GAME = dict(GAME, shape=[31, 31, 16], extent=10.0, accuracy="low", save_every=1.0)
 
 PIPELINE = {
     "smoke": dict(
@@ -28,7 +31,7 @@ PIPELINE = {
         seeds=[0, 1, 2],
         ics=500,
         jobs=2,
-        game={},
+        game=GAME,
         teacher=("quick", dict(iterations=150, eval_every=0)),
         marl=("quick", {}),
         student=("quick", dict(iterations=600, eval_every=0)),
@@ -39,7 +42,7 @@ PIPELINE = {
         seeds=[0, 1, 2],
         ics=500,
         jobs=1,
-        game={},
+        game=GAME,
         teacher=("paper", {}),
         marl=("paper", {}),
         student=("paper", {}),

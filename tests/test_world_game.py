@@ -14,7 +14,7 @@ import torch
 
 import evaders
 from evaders.base import EvaderObs
-from evaders.game import GameSolveConfig, game_policy
+from evaders.game import GameSolveConfig, game_policy, in_grid
 from learning import pursuers
 from learning.env import PursuitEvasionEnv, WorldConfig
 from learning.evaluate import evaluate
@@ -127,33 +127,69 @@ def test_the_game_needs_symmetric_turn_bounds_and_a_valid_grid():
         PursuitEvasionEnv(env_cfg, "game")
 
 
+def _capture_steps(world, solve):
+    """Game pursuer vs game evader from the world's fixed starts: each episode's capture step
+    (-1 if never)."""
+    env = PursuitEvasionEnv(world, "game", **solve)
+    pursuer = pursuers.make("game", **solve)
+    pursuer.bind(world)
+    obs = env.reset()
+    steps = torch.full((world.num_envs,), -1)
+    for k in range(world.episode_steps):
+        obs, _, done, info = env.step(pursuer.act(obs))
+        steps = torch.where((steps < 0) & info["captured"], k + 1, steps)
+        if bool(done.all()):
+            break
+    return steps
+
+
 def test_fast_and_reference_held_paths_play_the_same_game(solve):
-    """Game pursuer vs game evader in the world with the fast held check and with the
-    per-component reference: the same controls, so the same episodes and capture steps."""
+    """Game pursuer vs game evader in the world with the JAX path's fast held check and with
+    its per-component reference: the same controls, so the same episodes and capture steps."""
+    solve = dict(solve, backend="jax")
     cfg = GameSolveConfig(**{k: v for k, v in solve.items() if k != "progress"})
     pol = game_policy(
         WORLD.pursuer, WORLD.evader, WORLD.capture_radius, WORLD.horizon_s, cfg, progress=False
     )[0]
-    assert pol.fast
+    assert pol.fast and pol.backend == "jax"
     world = WorldConfig(num_envs=256, episode_steps=50, future_steps=0, auto_reset=False)
     captured = {}
     for fast in (True, False):
         pol.fast = fast  # read when the kernel is traced: trace it again
         pol._controls = jax.jit(pol._controls_impl, static_argnames="only")
         try:
-            env = PursuitEvasionEnv(world, "game", **solve)
-            pursuer = pursuers.make("game", **solve)
-            pursuer.bind(world)
-            obs = env.reset()
-            steps = torch.full((world.num_envs,), -1)
-            for k in range(world.episode_steps):
-                obs, _, done, info = env.step(pursuer.act(obs))
-                steps = torch.where((steps < 0) & info["captured"], k + 1, steps)
-                if bool(done.all()):
-                    break
-            captured[fast] = steps
+            captured[fast] = _capture_steps(world, solve)
         finally:
             pol.fast = True
             pol._controls = jax.jit(pol._controls_impl, static_argnames="only")
     torch.testing.assert_close(captured[True], captured[False])
     assert (captured[True] > 0).float().mean() > 0.5
+
+
+def test_fused_and_jax_backends_play_the_same_game(solve):
+    """The fused backend (numba, with the evader's off-grid fallback inside its loop) against
+    the JAX path with the fallback in torch: the game evader's commands on world states on and
+    off the grid agree to 1e-3, and game-vs-game episodes end at the same step (round-off may
+    tip a rare tie)."""
+    world = WorldConfig(num_envs=256, episode_steps=50, future_steps=0, auto_reset=False)
+    steps = {b: _capture_steps(world, dict(solve, backend=b)) for b in ("fused", "jax")}
+    assert (steps["fused"] == steps["jax"]).float().mean() >= 0.97
+    assert (steps["fused"] > 0).float().mean() > 0.5
+
+    g = torch.Generator().manual_seed(5)
+    n = 4096
+    rel = torch.rand(n, 3, generator=g) * torch.tensor([26.0, 26.0, 2 * math.pi]) - torch.tensor(
+        [13.0, 13.0, math.pi]
+    )  # the grid spans +-9 m: about half of these are off it
+    tau = torch.rand(n, generator=g) * 11.0 - 0.5
+    out = {}
+    for b in ("fused", "jax"):
+        ev = evaders.make("game", **dict(solve, backend=b))
+        PursuitEvasionEnv(WorldConfig(num_envs=n, episode_steps=50), ev)  # binds it
+        assert ev.hj.backend == b
+        out[b] = ev.policy_fn(rel, tau, 0.2)
+    off = ~in_grid(rel, solve["extent"])
+    assert 0.3 < off.float().mean() < 0.7
+    torch.testing.assert_close(out["fused"][off], out["jax"][off], rtol=0, atol=1e-5)
+    close = (out["fused"] - out["jax"]).abs().amax(-1) <= 1e-3
+    assert close.float().mean() >= 0.999
