@@ -78,6 +78,8 @@ class GamePolicy:
         roles = dict(zip(self.game.player_names, (0, 1), strict=True))
         self._roles = roles
         self._fused = _fused_kernel(self, backend)
+        if self._fused is not None:  # one copy of the gradient tube: the kernel's
+            self.gradients = self._fused.grads.reshape(self.gradients.shape)
 
     @property
     def backend(self) -> str:

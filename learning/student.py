@@ -303,11 +303,24 @@ class StudentPursuer(Pursuer):
 
 
 def load_student(path, field: str = "student") -> tuple[Student, StudentConfig]:
+    """The network and its training config (which checks that its teacher still loads)."""
     ck = checkpoints.load(path, "student", field)
     cfg = StudentConfig.from_dict(ck["config"])
-    student = Student(cfg.mode, cfg.net)
+    return _student_net(ck, cfg.mode, cfg.net), cfg
+
+
+def load_student_net(path, field: str = "student") -> Student:
+    """Only the network, for acting: it reads neither the teacher nor the evader its config
+    names, so a checkpoint moved away from them (a copied studies cache) still plays."""
+    ck = checkpoints.load(path, "student", field)
+    raw = ck["config"]
+    return _student_net(ck, raw["mode"], StudentNetConfig(**raw.get("net", {})))
+
+
+def _student_net(ck: dict, mode: str, net: StudentNetConfig) -> Student:
+    student = Student(mode, net)
     student.load_state_dict(ck["model"])
-    return student.eval(), cfg
+    return student.eval()
 
 
 def evaluate_student(student: Student, cfg: StudentConfig, n_ics: int, evader: str | None = None):

@@ -81,9 +81,9 @@ def pursuer_factory(spec: dict, config: dict, inputs: dict):
     folder of the stage named in inputs), or a registry pursuer."""
     kind, label = spec["kind"], spec["label"]
     if kind == "student":
-        from learning.student import StudentPursuer, load_student
+        from learning.student import StudentPursuer, load_student_net
 
-        net, _ = load_student(inputs[spec["input"]] / "checkpoint.pt")
+        net = load_student_net(inputs[spec["input"]] / "checkpoint.pt")
         return label, lambda: StudentPursuer(net)
     if kind == "teacher":
         from learning.teacher import TeacherPursuer, load_teacher

@@ -1,10 +1,18 @@
 """The DAgger student keeps its LSTM state over the whole episode and learns from its teacher."""
 
+import pytest
 import torch
 
+from evaders.checks import ConfigError
 from learning import networks
 from learning.networks import Student, StudentNetConfig
-from learning.student import StudentConfig, StudentPursuer, student_obs
+from learning.student import (
+    StudentConfig,
+    StudentPursuer,
+    load_student,
+    load_student_net,
+    student_obs,
+)
 from learning.student import train as train_student
 from learning.teacher import TeacherConfig
 from learning.teacher import train as train_teacher
@@ -95,3 +103,14 @@ def test_student_distillation_reduces_the_action_loss(tmp_path):
     last = sum(r["action_loss"] + r["latent_loss"] for r in h[-5:]) / 5
     assert last < 0.7 * first, (first, last)
     assert h[0]["latent_loss"] > 0  # a lookahead teacher supervises z
+
+    # moved away from its teacher (a copied studies cache): the network still loads and plays
+    # the same; the full config, which needs the teacher, says what is missing
+    net, _ = load_student(tmp_path / "s" / "checkpoint.pt")
+    (tmp_path / "t").rename(tmp_path / "gone")
+    moved = load_student_net(tmp_path / "s" / "checkpoint.pt")
+    for a, b in zip(net.state_dict().values(), moved.state_dict().values(), strict=True):
+        torch.testing.assert_close(a, b, rtol=0, atol=0)
+    assert moved.mode == net.mode and not moved.training
+    with pytest.raises(ConfigError, match="teacher"):
+        load_student(tmp_path / "s" / "checkpoint.pt")
