@@ -15,8 +15,9 @@ next run, and a stage killed half-way runs again (the training stages resume fro
 checkpoints in the same folder).
 
 Stages whose needs are done run at once, through any concurrent.futures-style executor: in this
-process (jobs=1), in local processes (jobs > 1, each with cpu_count // jobs torch threads), or on
-a Dask distributed cluster (scheduler=ADDRESS; its workers must see the same file system).
+process (jobs=1), in local processes (jobs > 1, each with cpu_count // jobs torch and numba
+threads), or on a Dask distributed cluster (scheduler=ADDRESS; its workers must see the same
+file system, and set their own threads, e.g. NUMBA_NUM_THREADS and torch's).
 At most `jobs` stages run at once (also on a Dask cluster), the longest chains of
 stages first. One progress line per stage goes to stderr.
 """
@@ -124,6 +125,17 @@ def read_record(path: Path) -> dict | None:
     return rec if isinstance(rec, dict) and rec.get("format") == FORMAT else None
 
 
+def _numba_threads(n: int) -> None:
+    """Numba's OpenMP workers spin between parallel calls (which keeps hjreach.fused fast in a
+    lone process), so jobs sharing the cores must each keep to their share: with two jobs of
+    two threads on two cores a game-evader world step is 2.5x slower than with one each."""
+    try:
+        import numba
+    except ImportError:
+        return
+    numba.set_num_threads(min(n, numba.config.NUMBA_NUM_THREADS))
+
+
 def execute(run: str, config: dict, out: str, inputs: dict, threads: int) -> dict:
     """Run one stage in this process and write its record; returns the record.
 
@@ -132,6 +144,7 @@ def execute(run: str, config: dict, out: str, inputs: dict, threads: int) -> dic
         import torch
 
         torch.set_num_threads(threads)
+        _numba_threads(threads)
     module, _, name = run.partition(":")
     fn: Callable = getattr(importlib.import_module(module), name)
     path = Path(out)
