@@ -18,3 +18,11 @@ def add(config: dict, out: Path, inputs: dict) -> dict:
         total += json.loads((path / "stage.json").read_text())["result"]["value"]
     (out / "value.txt").write_text(str(total))
     return {"value": total}
+
+
+def threads(config: dict, out: Path, inputs: dict) -> dict:
+    """The torch and numba thread counts the stage ran with."""
+    import numba
+    import torch
+
+    return {"torch": torch.get_num_threads(), "numba": numba.get_num_threads()}

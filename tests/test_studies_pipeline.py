@@ -3,6 +3,8 @@ inline, in local processes and on a local Dask cluster."""
 
 from __future__ import annotations
 
+import os
+
 import pytest
 
 from studies import pipeline
@@ -62,6 +64,14 @@ def test_second_run_is_cached_and_a_failure_resumes(tmp_path):
     assert rec["c"]["result"]["value"] == 1000 + (10 + 1) + (100 + 1)
     pipeline.run(diamond(log, flag), tmp_path / "cache", say=quiet)
     assert runs(log) == 5  # everything cached
+
+
+def test_process_jobs_share_the_cores_among_torch_and_numba_threads(tmp_path):
+    stages = [pipeline.Stage(f"t{i}", "tests.pipeline_toys:threads", {"i": i}) for i in range(2)]
+    out = pipeline.run(stages, tmp_path / "c", jobs=2, say=quiet)
+    share = max(1, (os.cpu_count() or 1) // 2)
+    for rec in out.values():
+        assert rec["result"] == {"torch": share, "numba": share}
 
 
 def test_processes_and_dask_give_the_inline_results(tmp_path):
