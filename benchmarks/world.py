@@ -24,6 +24,7 @@ from __future__ import annotations
 import argparse
 import os
 import statistics
+import sys
 import time
 
 import torch
@@ -98,7 +99,7 @@ def measure(
 
 def markdown(rows: list[dict], args) -> str:
     lines = [
-        "# World speed (`python -m benchmarks.world`)",
+        f"# World speed (`{args.command}`)",
         "",
         f"Machine: {machine()}; torch {torch.__version__}; load average at the start "
         f"{args.load[0]:.2f} (other jobs share the cores). {args.envs} environments; each row "
@@ -148,6 +149,9 @@ def main(argv=None) -> int:
         "small to split, and idle OpenMP workers only contend with other work)",
     )
     args = ap.parse_args(argv)
+    args.command = " ".join(
+        ["python -m benchmarks.world", *(sys.argv[1:] if argv is None else argv)]
+    )
     torch.set_num_threads(args.threads)
     args.load = os.getloadavg()
     plan = [
