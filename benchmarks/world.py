@@ -97,6 +97,9 @@ def measure(
     }
 
 
+PURSUER_LABEL = {"random": "random commands"}
+
+
 def markdown(rows: list[dict], args) -> str:
     lines = [
         f"# World speed (`{args.command}`)",
@@ -116,7 +119,8 @@ def markdown(rows: list[dict], args) -> str:
         grid = f"{100 * r['on_grid']:.0f} %" if r["on_grid"] is not None else ""
         ratio = f"{r['speedup_vs_jax']:.2f}x" if r.get("speedup_vs_jax") else ""
         lines.append(
-            f"| {r['evader']} | {r['backend']} | {r['pursuer']} | {grid} | "
+            f"| {r['evader']} | {r['backend']} | {PURSUER_LABEL.get(r['pursuer'], r['pursuer'])} "
+            f"| {grid} | "
             f"{'FOV + KF' if r['sensing'] else 'none'} | "
             f"{r['future_steps'] or 'off'} | {r['envs']} | {r['steps_per_s']:.3g} | "
             f"{r['steps_per_s_median']:.3g} | {r['us_per_batched_step']:g} | {ratio} |"
