@@ -122,7 +122,8 @@ def _axis(x, lo, h, size, periodic):
     """Grid.cell_weights for one coordinate: the two node indices and the upper weight."""
     pos = (x - lo) / h
     if periodic:
-        pos -= size * math.floor(pos / size)
+        # the clamp keeps the weights in [0, 1] where a huge angle leaves round-off
+        pos = min(max(pos - size * math.floor(pos / size), 0.0), float(size))
     else:
         pos = min(max(pos, 0.0), size - 1.0)
     i0 = min(max(int(math.floor(pos)), 0), size - 1)

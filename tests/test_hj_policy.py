@@ -216,6 +216,11 @@ def test_fused_backend_takes_every_input_kind_and_refuses_other_games(solution):
     u_j = policy.pursuer(jax.numpy.asarray(x), 2.0)
     assert isinstance(u_j, jax.Array)
     np.testing.assert_array_equal(np.asarray(u_j), u)
+    # states no world produces (unwrapped, infinite or missing) still give admissible inputs
+    odd = np.array([[1, 1, 1e30], [1, 1, -7e3], [np.inf, 1, 0], [1, 1, np.nan]], np.float32)
+    u, d = policy.controls(odd, 2.0)
+    assert np.all((u[:, 0] >= 0) & (u[:, 0] <= 3) & (np.abs(u[:, 1]) <= 2))
+    assert np.all((d[:, 0] >= 0) & (d[:, 0] <= 2.5) & (np.abs(d[:, 1]) <= 2))
     with pytest.raises(ValueError, match="backend must be"):
         GamePolicy(solution, backend="numba")
     holo = hjreach.HolonomicGame()
