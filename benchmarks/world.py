@@ -107,7 +107,8 @@ def markdown(rows: list[dict], args) -> str:
         f"Machine: {machine()}; torch {torch.__version__}; load average at the start "
         f"{args.load[0]:.2f} (other jobs share the cores). {args.envs} environments; each row "
         f"is the best of {args.repeats} bursts of about {args.seconds:g} s (median beside it); "
-        "pursuer commands from a fixed pool of random actions; staggered episode starts, so "
+        "pursuer commands from a fixed pool of random actions (except the pure-pursuit rows); "
+        "staggered episode starts, so "
         "environments reset every step.",
         "",
         "| evader | policy backend | pursuer | evader states on the grid | sensing "

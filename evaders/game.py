@@ -9,7 +9,7 @@ game's state) with time-to-go T - t.
 Controls come from hjreach.policy.GamePolicy. With its fused backend (numba) one compiled loop
 over the batch both looks up the tube and applies the fallback below, so states off the grid
 cost no table reads; with the JAX backend the fallback is applied in torch afterwards (the
-reference, tests/test_evaders_game.py compares the two). A torch port of the lookup was tried
+reference, tests/test_world_game.py compares the two). A torch port of the lookup was tried
 and was 2-4x slower on this CPU than JAX: torch materialises (N, 16, 3) temporaries.
 
 Fallback off the grid: where |px| or |py| exceeds the grid's extent the tube says nothing
@@ -50,7 +50,7 @@ class GameSolveConfig:
     time_optimal: bool = True  # GamePolicy's costate at T(x) inside the tube (see hjreach.policy)
     hold: float = 0.2  # [s] inputs held this long land on switching surfaces; 0 = pure bang-bang
     # GamePolicy's kernel: "fused" (numba, ~3x faster) or "jax"; they agree to round-off only,
-    # so trained agents differ and the studies record the backend in their stage keys
+    # so trained agents differ; the studies' presets name it, which puts it in their stage keys
     backend: str = "fused"
 
     def __post_init__(self) -> None:
@@ -184,13 +184,13 @@ class GameEvader(ReactiveEvader):
         return torch.where(inside, u, flee_radially(rel, self.spec.limits, dt))
 
     def _fused_policy(self, rel: Tensor, time_to_go: Tensor, dt: float) -> Tensor:
-        from evaders.game_fused import evader_controls
+        from hjreach.fused import evader_or_flee
 
         lim = self.spec.limits
         x = rel.detach().to(torch.float32).contiguous().numpy()
         tau = time_to_go.detach().to(torch.float32).expand(rel.shape[0]).contiguous().numpy()
         out = np.empty((x.shape[0], 2), np.float32)
-        evader_controls(
+        evader_or_flee(
             x, tau, self.hj._fused.tables, self.solve_config.extent, lim.v_max, lim.w, dt, out
         )
         return torch.from_numpy(out).to(rel.dtype)

@@ -8,9 +8,14 @@ players, with the same formulas as `hjreach.policy` and `hjreach.dynamics.optima
 specialised to `RelativeUnicycleGame`'s matrices. GamePolicy uses it for that game on a
 (px, py, theta) grid; every other game takes the JAX path.
 
-The tables are the JAX path's float32 arrays (shared, not copied); the arithmetic is float64.
-The two paths therefore agree to float32 round-off: the same bang-bang choices except within
-round-off of a tie threshold, and held inputs to 1e-3 (tests/test_hj_policy.py).
+The tables are the JAX path's float32 values (the gradient tube moved onto huge pages, which
+the policy then shares); the arithmetic is float64. The two paths therefore agree to float32
+round-off: the same bang-bang choices except within round-off of a tie threshold, and held
+inputs to 1e-3 (tests/test_hj_policy.py).
+
+`evader_or_flee` is the game evader's whole policy (evaders.game) in one loop: it lives here,
+beside `query`, because numba's on-disk cache of a function is only refreshed when the file
+that defines it changes, and `query` is compiled into its callers.
 """
 
 from __future__ import annotations
@@ -50,6 +55,26 @@ def _kernel(x, tau, tables, want, out_u, out_d):
         out_u[k, 0], out_u[k, 1], out_d[k, 0], out_d[k, 1] = query(
             x[k, 0], x[k, 1], x[k, 2], tau[k], tables, want
         )
+
+
+def evader_or_flee(rel, tau, tables, extent, v_max, w_bounds, dt, out):
+    """The evader's held game input where |px|, |py| <= extent; off the grid, full speed turning
+    to head straight away from the pursuer (evaders.game.flee_radially in scalar form).
+    rel (n, 3) the evader in the pursuer's frame, tau (n,) time-to-go; fills out (n, 2)."""
+    w_lo, w_hi = w_bounds
+    for k in numba.prange(rel.shape[0]):
+        px, py, th = rel[k, 0], rel[k, 1], rel[k, 2]
+        if abs(px) <= extent and abs(py) <= extent:
+            _, _, v, w = query(px, py, th, max(tau[k], 0.0), tables, 1)
+        else:
+            a = math.atan2(py, px) - th
+            a -= _TWO_PI * math.floor((a + math.pi) / _TWO_PI)
+            v, w = v_max, min(max(a / dt, w_lo), w_hi)
+        out[k, 0] = v
+        out[k, 1] = w
+
+
+_TWO_PI = 2.0 * math.pi
 
 
 def query(px, py, th, t, tables, want):
@@ -201,6 +226,7 @@ if AVAILABLE:
     _interp4 = numba.njit(**_opts)(_interp4)
     query = numba.njit(**_opts)(query)
     _kernel = numba.njit(parallel=True, **_opts)(_kernel)
+    evader_or_flee = numba.njit(parallel=True, **_opts)(evader_or_flee)
 
 
 class UnicycleKernel:
@@ -242,14 +268,17 @@ def on_huge_pages(a: np.ndarray) -> np.ndarray:
 
     The queries of a batch land all over a ~300 MB tube, so with 4 KiB pages nearly every row
     read also misses the TLB; huge pages make the kernel about 15 % faster. Where the platform
-    has no MADV_HUGEPAGE this is a plain copy.
+    has no MADV_HUGEPAGE, or refuses it, the copy is on ordinary pages.
     """
     advice = getattr(mmap, "MADV_HUGEPAGE", None)
     if advice is None or a.nbytes < (4 << 20):
         return np.array(a, order="C")
     align = 2 << 20
     buf = mmap.mmap(-1, a.nbytes + align, flags=mmap.MAP_PRIVATE | mmap.MAP_ANONYMOUS)
-    buf.madvise(advice)
+    try:
+        buf.madvise(advice)
+    except OSError:  # a kernel without transparent huge pages: ordinary pages then
+        pass
     raw = np.frombuffer(buf, np.uint8)
     start = (-raw.ctypes.data) % align
     out = raw[start : start + a.nbytes].view(a.dtype).reshape(a.shape)

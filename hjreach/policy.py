@@ -1,10 +1,11 @@
 """Game-optimal controls from the gradient of a solved value tube.
 
-`GamePolicy` keeps the value tube and its central-difference gradient on the JAX device once;
-each call interpolates (multilinear in space, linear in time-to-go) at a batch of states and
-applies the closed-form optimum of `hjreach.dynamics.optimal_inputs`. Inputs may be numpy
-arrays, JAX arrays or torch tensors; torch tensors cross by DLPack (no copy on the CPU) and the
-result comes back as a tensor of the same device kind.
+`GamePolicy` keeps the value tube and its central-difference gradient on the JAX device once
+(the gradient in one numpy array with the fused backend, which reads it); each call
+interpolates (multilinear in space, linear in time-to-go) at a batch of states and applies the
+closed-form optimum of `hjreach.dynamics.optimal_inputs`. Inputs may be numpy arrays, JAX arrays
+or torch tensors; torch tensors cross by DLPack (no copy on the CPU) and the result comes back
+as a tensor of the same device kind.
 """
 
 from __future__ import annotations
@@ -44,7 +45,8 @@ class GamePolicy:
 
     `backend`: "jax" (any game), "fused" (hjreach.fused, a compiled per-query loop for
     `RelativeUnicycleGame`, about 3x faster on a CPU; needs numba) or "auto" (default: fused
-    where it applies, else jax). The two agree to float32 round-off (tests/test_hj_fused.py).
+    where it applies, else jax). The two agree to float32 round-off (tests/test_hj_policy.py).
+    Inside jax.jit or vmap (traced inputs) the JAX path is taken whatever the backend.
     """
 
     def __init__(
@@ -88,7 +90,7 @@ class GamePolicy:
     # -- public API ----------------------------------------------------------------------------
     def controls(self, states, time_to_go):
         """Both players' optimal inputs, each (..., m), at states (..., n)."""
-        if self._fused is not None:
+        if self._fused is not None and not _traced(states, time_to_go):
             return self._fused_controls(states, time_to_go, 2)
         x, like = _to_jax(states)
         tau = jnp.broadcast_to(_to_jax(time_to_go)[0], x.shape[:-1])
@@ -96,7 +98,7 @@ class GamePolicy:
         return _like(u, like), _like(d, like)
 
     def _one(self, role: int, states, time_to_go):
-        if self._fused is not None:
+        if self._fused is not None and not _traced(states, time_to_go):
             return self._fused_controls(states, time_to_go, role)[role]
         x, like = _to_jax(states)
         tau = jnp.broadcast_to(_to_jax(time_to_go)[0], x.shape[:-1])
@@ -270,6 +272,10 @@ def _fused_kernel(policy: GamePolicy, backend: str):
     if backend == "fused":
         raise ValueError(f"backend 'fused' does not apply: {why}")
     return None
+
+
+def _traced(*xs) -> bool:
+    return any(isinstance(x, jax.core.Tracer) for x in xs)
 
 
 def _to_numpy(x):

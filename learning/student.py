@@ -314,7 +314,9 @@ def load_student_net(path, field: str = "student") -> Student:
     names, so a checkpoint moved away from them (a copied studies cache) still plays."""
     ck = checkpoints.load(path, "student", field)
     raw = ck["config"]
-    return _student_net(ck, raw["mode"], StudentNetConfig(**raw.get("net", {})))
+    return _student_net(
+        ck, raw.get("mode", StudentConfig.mode), StudentNetConfig(**raw.get("net", {}))
+    )
 
 
 def _student_net(ck: dict, mode: str, net: StudentNetConfig) -> Student:

@@ -216,6 +216,9 @@ def test_fused_backend_takes_every_input_kind_and_refuses_other_games(solution):
     u_j = policy.pursuer(jax.numpy.asarray(x), 2.0)
     assert isinstance(u_j, jax.Array)
     np.testing.assert_array_equal(np.asarray(u_j), u)
+    traced = jax.jit(lambda s: policy.pursuer(s, 2.0))(jax.numpy.asarray(x))  # the JAX path
+    ref = GamePolicy(solution, hold=0.2, backend="jax").pursuer(x, 2.0)
+    np.testing.assert_allclose(np.asarray(traced), ref, rtol=0, atol=1e-6)
     # states no world produces (unwrapped, infinite or missing) still give admissible inputs
     odd = np.array([[1, 1, 1e30], [1, 1, -7e3], [np.inf, 1, 0], [1, 1, np.nan]], np.float32)
     u, d = policy.controls(odd, 2.0)
