@@ -216,11 +216,7 @@ class GamePolicy:
         for j, (rest, q) in enumerate(zip(rests, qs, strict=True)):
             m = moved[..., j, :]
             p2 = [p2_all[..., j, i] for i in range(p2_all.shape[-1])]
-            col2 = [row[j] for row in matrix_fn([m[..., i] for i in range(len(comps))])]
-            q2 = sum(c * p for c, p in zip(col2, p2, strict=True))
-            crossed = q * q2 < 0
-            frac = jnp.clip(q / jnp.where(crossed, q - q2, 1.0), 0.0, 1.0)
-            out.append(jnp.where(crossed, rest + (u[j] - rest) * frac, u[j]))
+            out.append(_land(q, _switching(matrix_fn, m, j, p2), u[j], rest))
         return out
 
     def _land_on_switch_each(self, u, matrix_fn, box, comps, costate, gradients, times, tau):
@@ -237,11 +233,7 @@ class GamePolicy:
             moved = self._wrap(moved)
             p2 = self._interp_in_time(gradients, times, moved, tau)
             p2 = [p2[..., i] for i in range(p2.shape[-1])]
-            col2 = [row[j] for row in matrix_fn([moved[..., i] for i in range(len(comps))])]
-            q2 = sum(c * p for c, p in zip(col2, p2, strict=True))
-            crossed = q * q2 < 0
-            frac = jnp.clip(q / jnp.where(crossed, q - q2, 1.0), 0.0, 1.0)
-            out.append(jnp.where(crossed, rest + (u[j] - rest) * frac, u[j]))
+            out.append(_land(q, _switching(matrix_fn, moved, j, p2), u[j], rest))
         return out
 
     def _wrap(self, x):
@@ -257,6 +249,19 @@ class GamePolicy:
     def _ttr_impl(self, table, x):
         t = self.grid.interpolate(table, x)
         return jnp.where(t > self.horizon, jnp.inf, t)
+
+
+def _switching(matrix_fn, x, j: int, p: list):
+    """Component j's switching function G[:, j](x) . p at states x (..., n)."""
+    col = [row[j] for row in matrix_fn([x[..., i] for i in range(x.shape[-1])])]
+    return sum(c * pi for c, pi in zip(col, p, strict=True))
+
+
+def _land(q, q2, u, rest):
+    """u, or the secant root where the switching function changes sign within the hold."""
+    crossed = q * q2 < 0
+    frac = jnp.clip(q / jnp.where(crossed, q - q2, 1.0), 0.0, 1.0)
+    return jnp.where(crossed, rest + (u - rest) * frac, u)
 
 
 def _fused_kernel(policy: GamePolicy, backend: str):
