@@ -177,23 +177,17 @@ class GameEvader(ReactiveEvader):
         )
 
     def policy_fn(self, rel: Tensor, time_to_go: Tensor, dt: float) -> Tensor:
-        if self.hj.backend == "fused" and rel.device.type == "cpu":
-            return self._fused_policy(rel, time_to_go, dt)
+        if self.hj.fused is not None and rel.device.type == "cpu":
+            lim = self.spec.limits
+            x = rel.detach().to(torch.float32).contiguous().numpy()
+            tau = time_to_go.detach().to(torch.float32).expand(rel.shape[0]).contiguous().numpy()
+            out = self.hj.fused.evader_or_flee(
+                x, tau, self.solve_config.extent, lim.v_max, lim.w, dt
+            )
+            return torch.from_numpy(out).to(rel.dtype)
         u = self.hj.evader(rel, time_to_go.clamp(min=0.0)).to(rel.dtype)
         inside = in_grid(rel, self.solve_config.extent).unsqueeze(-1)
         return torch.where(inside, u, flee_radially(rel, self.spec.limits, dt))
-
-    def _fused_policy(self, rel: Tensor, time_to_go: Tensor, dt: float) -> Tensor:
-        from hjreach.fused import evader_or_flee
-
-        lim = self.spec.limits
-        x = rel.detach().to(torch.float32).contiguous().numpy()
-        tau = time_to_go.detach().to(torch.float32).expand(rel.shape[0]).contiguous().numpy()
-        out = np.empty((x.shape[0], 2), np.float32)
-        evader_or_flee(
-            x, tau, self.hj._fused.tables, self.solve_config.extent, lim.v_max, lim.w, dt, out
-        )
-        return torch.from_numpy(out).to(rel.dtype)
 
     def policy(self, obs: EvaderObs) -> Tensor:
         return self.policy_fn(obs.rel_evader, obs.time_to_go, obs.dt)

@@ -35,7 +35,6 @@ AVAILABLE = numba is not None
 
 def unsupported(game, grid) -> str | None:
     """Why the fused kernel cannot serve this game and grid; None where it can."""
-    from hjreach.sets import Box
     from hjreach.systems import RelativeUnicycleGame
 
     if not AVAILABLE:
@@ -44,8 +43,6 @@ def unsupported(game, grid) -> str | None:
         return f"it is written for RelativeUnicycleGame, not {type(game).__name__}"
     if tuple(grid.periodic) != (False, False, True):
         return f"it needs a (px, py, theta) grid with theta periodic, got periodic={grid.periodic}"
-    if not (isinstance(game.control_set, Box) and isinstance(game.disturbance_set, Box)):
-        return "it needs box input sets"
     return None
 
 
@@ -235,20 +232,17 @@ class UnicycleKernel:
     def __init__(self, policy):
         game, grid = policy.game, policy.grid
         self.grads = on_huge_pages(np.asarray(policy.gradients, np.float32)).ravel()
-        self.ttr = np.ascontiguousarray(np.asarray(policy._ttr_table, np.float32)).ravel()
-        self.times = np.ascontiguousarray(np.asarray(policy.times, np.float64))
-        # lo, spacing, shape: one float array, as numba's parallel loops take no nested tuples
-        geo = np.array([*grid.lo, *grid.spacings, *grid.shape], np.float64)
         u, d = game.control_set, game.disturbance_set
-        self.bounds = np.array(
-            [u.lo[0], u.hi[0], u.lo[1], u.hi[1], d.lo[0], d.hi[0], d.lo[1], d.hi[1]], np.float64
-        )
         self.tables = (
             self.grads,
-            self.ttr,
-            self.times,
-            geo,
-            self.bounds,
+            np.ascontiguousarray(np.asarray(policy._ttr_table, np.float32)).ravel(),
+            np.ascontiguousarray(np.asarray(policy.times, np.float64)),
+            # lo, spacing, shape: one float array, as numba's parallel loops take no nested tuples
+            np.array([*grid.lo, *grid.spacings, *grid.shape], np.float64),
+            np.array(
+                [u.lo[0], u.hi[0], u.lo[1], u.hi[1], d.lo[0], d.hi[0], d.lo[1], d.hi[1]],
+                np.float64,
+            ),
             float(policy.tie_tol),
             float(policy.hold or 0.0),
             bool(policy.time_optimal),
@@ -257,10 +251,16 @@ class UnicycleKernel:
     def __call__(self, x: np.ndarray, tau: np.ndarray, want: int):
         x = np.ascontiguousarray(x, np.float32).reshape(-1, 3)
         tau = np.ascontiguousarray(np.broadcast_to(tau, x.shape[:1]), np.float32)
-        out_u = np.zeros((x.shape[0], 2), np.float32)
-        out_d = np.zeros((x.shape[0], 2), np.float32)
+        out_u = np.empty((x.shape[0], 2), np.float32)
+        out_d = np.empty((x.shape[0], 2), np.float32)
         _kernel(x, tau, self.tables, want, out_u, out_d)
         return out_u, out_d
+
+    def evader_or_flee(self, x, tau, extent: float, v_max: float, w_bounds, dt: float):
+        """`evader_or_flee` on float32 arrays x (n, 3), tau (n,); returns (n, 2)."""
+        out = np.empty((x.shape[0], 2), np.float32)
+        evader_or_flee(x, tau, self.tables, extent, v_max, tuple(w_bounds), dt, out)
+        return out
 
 
 def on_huge_pages(a: np.ndarray) -> np.ndarray:

@@ -87,6 +87,11 @@ class GamePolicy:
     def backend(self) -> str:
         return "jax" if self._fused is None else "fused"
 
+    @property
+    def fused(self):
+        """The hjreach.fused.UnicycleKernel of the fused backend; None on the JAX backend."""
+        return self._fused
+
     # -- public API ----------------------------------------------------------------------------
     def controls(self, states, time_to_go):
         """Both players' optimal inputs, each (..., m), at states (..., n)."""
@@ -289,9 +294,7 @@ def _to_numpy(x):
     if module == "torch":
         t = x.detach().to(sys.modules["torch"].float32)
         return t.cpu().numpy(), ("torch", t.device)
-    if isinstance(x, jax.Array):
-        return np.asarray(x, np.float32), ("jax", None)
-    return np.asarray(x, np.float32), ("numpy", None)
+    return np.asarray(x, np.float32), ("jax" if isinstance(x, jax.Array) else "numpy", None)
 
 
 def _numpy_like(y: np.ndarray, like):
