@@ -28,13 +28,14 @@ import numpy as np
 import torch
 
 from benchmarks.report import RESULTS, machine, write_atomic
-from learning import curves
-from learning.evaluate import evaluate, summary
-from learning.sensing import SensingConfig
-from learning.student import StudentConfig, StudentPursuer
-from learning.student import train as train_student
-from learning.teacher import TeacherConfig, TeacherPursuer, greedy_episodes
-from learning.teacher import train as train_teacher
+from learning.agents.learned import StudentPursuer, TeacherPursuer
+from learning.eval.evaluate import evaluate, summary
+from learning.training import curves
+from learning.training.student import StudentConfig
+from learning.training.student import train as train_student
+from learning.training.teacher import TeacherConfig, greedy_episodes
+from learning.training.teacher import train as train_teacher
+from learning.world.sensing import SensingConfig
 
 CAPTURE_TARGET, RATIO_TARGET = 0.99, 1.15
 

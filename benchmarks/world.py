@@ -30,10 +30,10 @@ import time
 import torch
 
 from benchmarks.report import machine, write
-from evaders.game import in_grid
-from learning import pursuers
-from learning.env import PursuitEvasionEnv, WorldConfig
-from learning.sensing import SensingConfig
+from evaders.value_tube import in_grid
+from learning import agents
+from learning.world.env import PursuitEvasionEnv, WorldConfig
+from learning.world.sensing import SensingConfig
 
 
 def measure(
@@ -57,7 +57,7 @@ def measure(
         def act(i, obs):
             return pool[i % 16]
     else:
-        chaser = pursuers.make(pursuer)
+        chaser = agents.make(pursuer)
         chaser.bind(cfg)
 
         def act(i, obs):

@@ -1,9 +1,6 @@
-"""The zero-sum game evader (SPEC "game"): the HJI-optimal evader of hjreach's value tube.
-
-The relative-unicycle game is built from the world's bounds and capture radius, solved over the
-world's horizon T and cached on disk by hjreach (content-hashed; solved on first use, one to two
-minutes for the default 101 x 101 x 64 grid on 2 cores), and kept in memory per process. At time
-t the evader plays argmax_ue min_up grad V . f at its relative state (the pursuer's frame, the
+"""The zero-sum game evader (SPEC "game"): the HJI-optimal evader of hjreach's value tube
+(evaders.value_tube: solved over the world's horizon T and cached on disk). At time t the
+evader plays argmax_ue min_up grad V . f at its relative state (the pursuer's frame, the
 game's state) with time-to-go T - t.
 
 Controls come from hjreach.policy.GamePolicy. With its fused backend (numba) one compiled loop
@@ -22,135 +19,12 @@ the pursuer held still.
 
 from __future__ import annotations
 
-import math
-from dataclasses import asdict, dataclass
-
-import numpy as np
 import torch
 from torch import Tensor
 
 from evaders.base import EvaderObs, ReactiveEvader, WorldSpec
-from evaders.checks import ConfigError, check_choice, check_int, check_number
 from evaders.unicycle import UnicycleLimits, wrap_angle
-
-ACCURACIES = ("low", "medium", "high", "very_high")
-
-
-@dataclass(frozen=True)
-class GameSolveConfig:
-    """How the value tube is solved (the disk cache key hashes these) and read (the last four)."""
-
-    shape: tuple[int, int, int] = (101, 101, 64)
-    extent: float = 15.0  # [m] the grid spans [-extent, extent]^2 x [-pi, pi)
-    save_every: float = 0.5  # [s] time-to-go spacing of stored slices
-    accuracy: str = "very_high"
-    dissipation: str = "global"
-    cache_dir: str | None = None  # default: $HJREACH_CACHE, else ./cache/hjreach
-    tie_tol: float = 1e-3
-    time_optimal: bool = True  # GamePolicy's costate at T(x) inside the tube (see hjreach.policy)
-    hold: float = 0.2  # [s] inputs held this long land on switching surfaces; 0 = pure bang-bang
-    # GamePolicy's kernel: "fused" (numba, ~3x faster) or "jax"; they agree to round-off only,
-    # so trained agents differ; the studies' presets name it, which puts it in their stage keys
-    backend: str = "fused"
-
-    def __post_init__(self) -> None:
-        c = "GameSolveConfig"
-        shape = tuple(self.shape)
-        if len(shape) != 3:
-            raise ConfigError(f"{c}.shape = {self.shape!r} must be three integers (px, py, theta)")
-        for i, n in enumerate(shape):
-            check_int(c, f"shape[{i}]", n, 5, 2001)
-        object.__setattr__(self, "shape", shape)
-        check_number(c, "extent", self.extent, 0.0, 1e4, lo_open=True)
-        check_number(c, "save_every", self.save_every, 0.0, 1e4, lo_open=True)
-        check_choice(c, "accuracy", self.accuracy, ACCURACIES)
-        check_choice(c, "dissipation", self.dissipation, ("global", "local", "local_local"))
-        check_number(c, "tie_tol", self.tie_tol, 0.0, 1.0)
-        check_number(c, "hold", self.hold, 0.0, 1e3)
-        check_choice(c, "backend", self.backend, ("fused", "jax"))
-
-
-def _symmetric_w(who: str, limits: UnicycleLimits) -> float:
-    lo, hi = limits.w
-    if not math.isclose(-lo, hi):
-        raise ConfigError(f"the game needs symmetric turn-rate bounds; {who} w = ({lo:g}, {hi:g})")
-    return hi
-
-
-def make_game(pursuer: UnicycleLimits, evader: UnicycleLimits, capture_radius: float):
-    from hjreach import RelativeUnicycleGame
-
-    return RelativeUnicycleGame(
-        pursuer_v_min=pursuer.v[0],
-        pursuer_v_max=pursuer.v[1],
-        pursuer_w_max=_symmetric_w("pursuer", pursuer),
-        evader_v_min=evader.v[0],
-        evader_v_max=evader.v[1],
-        evader_w_max=_symmetric_w("evader", evader),
-        capture_radius=capture_radius,
-    )
-
-
-_SOLVED: dict[tuple, tuple] = {}  # in-process memo: (GamePolicy, cache key, solution)
-
-
-def _solved(pursuer, evader, capture_radius, horizon_s, config, progress) -> tuple:
-    memo = (
-        pursuer,
-        evader,
-        float(capture_radius),
-        float(horizon_s),
-        tuple(sorted(asdict(config).items())),
-    )
-    if memo not in _SOLVED:
-        import hjreach
-        from hjreach import store
-        from hjreach.policy import GamePolicy
-
-        game = make_game(pursuer, evader, capture_radius)
-        e = config.extent
-        grid = hjreach.Grid(
-            (-e, -e, -math.pi),
-            (e, e, math.pi),
-            config.shape,
-            (False, False, True),
-            game.state_names,
-        )
-        times = np.linspace(0.0, horizon_s, max(1, round(horizon_s / config.save_every)) + 1)
-        settings = hjreach.SolverSettings.with_accuracy(
-            config.accuracy, dissipation=config.dissipation
-        )
-        ds, key, _ = store.cached_solve(
-            game, grid, times, settings=settings, directory=config.cache_dir, progress=progress
-        )
-        policy = GamePolicy(
-            ds,
-            tie_tol=config.tie_tol,
-            time_optimal=config.time_optimal,
-            hold=config.hold or None,
-            backend=config.backend,
-        )
-        _SOLVED[memo] = (policy, key, ds)
-    return _SOLVED[memo]
-
-
-def game_policy(
-    pursuer: UnicycleLimits,
-    evader: UnicycleLimits,
-    capture_radius: float,
-    horizon_s: float,
-    config: GameSolveConfig | None = None,
-    progress: bool = True,
-):
-    """(GamePolicy, cache key) for this game: from memory, else the disk cache, else solved."""
-    policy, key, _ = _solved(
-        pursuer, evader, capture_radius, horizon_s, config or GameSolveConfig(), progress
-    )
-    return policy, key
-
-
-def in_grid(rel: Tensor, extent: float) -> Tensor:
-    return (rel[:, 0].abs() <= extent) & (rel[:, 1].abs() <= extent)
+from evaders.value_tube import GameSolveConfig, game_policy, in_grid
 
 
 def flee_radially(rel: Tensor, limits: UnicycleLimits, dt: float) -> Tensor:

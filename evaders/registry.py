@@ -10,6 +10,8 @@ import importlib
 from collections.abc import Callable
 from typing import Any
 
+from evaders.checks import ConfigError
+
 
 class UnknownNameError(ValueError):
     """An unregistered name was asked for."""
@@ -74,3 +76,14 @@ def make(name: str, **params: Any):
 
 def names() -> list[str]:
     return EVADERS.names()
+
+
+def check_evader(owner: str, name: str) -> str:
+    """A config's evader field: a registered name or an importable "pkg.module:Class"."""
+    try:
+        EVADERS.resolve(name)
+    except ValueError:
+        raise ConfigError(
+            f"{owner}.evader = {name!r} is not a registered evader ({', '.join(names())})"
+        ) from None
+    return name

@@ -1,1 +1,2 @@
-"""The pursuit-evasion world, sensing, scripted pursuers and evaluation (torch)."""
+"""The pursuit-evasion world, its pursuers, their training and evaluation (torch):
+world/ -> agents/ -> training/, eval/ (training never imports evaluation)."""

@@ -25,8 +25,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from evaders.checks import ConfigError  # noqa: E402
-from learning import curves  # noqa: E402
 from learning.cli import OneLineParser  # noqa: E402
+from learning.training import curves  # noqa: E402
 from studies import pipeline, tables  # noqa: E402
 from studies.cli import (  # noqa: E402
     add_pipeline_arguments,

@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 
 from evaders.checks import ConfigError
-from learning import curves
 from learning.cli import OneLineParser
-from learning.evaluate import write_netcdf
+from learning.eval.evaluate import write_netcdf
+from learning.training import curves
 from studies import collect, pipeline, tables
 from studies.cli import add_pipeline_arguments, resolve_preset, run_pipeline, write_command
 from studies.plan import Plan, student_label

@@ -23,7 +23,7 @@ import xarray as xr  # noqa: E402
 
 from evaders.checks import ConfigError  # noqa: E402
 from learning.cli import OneLineParser  # noqa: E402
-from learning.evaluate import write_netcdf  # noqa: E402
+from learning.eval.evaluate import write_netcdf  # noqa: E402
 from studies import collect, pipeline, tables  # noqa: E402
 from studies.cli import (  # noqa: E402
     add_pipeline_arguments,

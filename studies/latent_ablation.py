@@ -30,13 +30,17 @@ import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
 from evaders.checks import ConfigError  # noqa: E402
-from learning import curves  # noqa: E402
-from learning.evaluate import evaluate, summary, write_netcdf  # noqa: E402
-from learning.replay import draw_snapshot, episode  # noqa: E402
-from learning.student import StudentConfig, StudentPursuer  # noqa: E402
-from learning.student import train as train_student  # noqa: E402
-from learning.teacher import TeacherConfig, TeacherPursuer  # noqa: E402
-from learning.teacher import train as train_teacher  # noqa: E402
+from learning.agents.learned import (
+    StudentPursuer,  # noqa: E402
+    TeacherPursuer,  # noqa: E402
+)
+from learning.eval.evaluate import evaluate, summary, write_netcdf  # noqa: E402
+from learning.eval.replay import draw_snapshot, episode  # noqa: E402
+from learning.training import curves  # noqa: E402
+from learning.training.student import StudentConfig  # noqa: E402
+from learning.training.student import train as train_student  # noqa: E402
+from learning.training.teacher import TeacherConfig  # noqa: E402
+from learning.training.teacher import train as train_teacher  # noqa: E402
 from studies.plots import capture_heatmaps  # noqa: E402
 
 EVADER = "dubins"

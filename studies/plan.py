@@ -10,8 +10,8 @@ The game "teacher" is the HJI game pursuer itself (no training); its students le
 
 from __future__ import annotations
 
-from learning.student import StudentConfig
-from learning.teacher import TeacherConfig
+from learning.training.student import StudentConfig
+from learning.training.teacher import TeacherConfig
 from studies.pipeline import Stage
 
 TRAIN_EVADERS = ("random", "marl", "game")
@@ -59,7 +59,7 @@ class Plan:
         )
 
     def marl(self) -> str:
-        from learning.marl import MarlConfig
+        from learning.training.marl import MarlConfig
 
         name, over = self.p["marl"]
         values = MarlConfig.preset_values(name, **{**over, "seed": MARL_SEED})
@@ -117,7 +117,7 @@ class Plan:
 
     def finetune(self, evader: str, seed: int, new_evader: str = "dubins") -> str:
         """The partial student trained against `evader`, finetuned against `new_evader`."""
-        from learning.finetune import FinetuneConfig
+        from learning.training.finetune import FinetuneConfig
 
         name, over = self.p["finetune"]
         values = FinetuneConfig.preset_values(name, **over)
@@ -135,7 +135,7 @@ class Plan:
         )
 
     def direct_ppo(self, seed: int, evader: str = "random") -> str:
-        from learning.direct_ppo import DirectPPOConfig
+        from learning.training.direct_ppo import DirectPPOConfig
 
         name, over = self.p["direct_ppo"]
         values = DirectPPOConfig.preset_values(name, **over)

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from learning.env import WorldConfig
+from learning.world.env import WorldConfig
 
 MARL_EVADER = "evader.pt"  # the file of the marl stage that evaders.make("marl") loads
 EVAL_FILE = "eval.nc"
@@ -30,7 +30,7 @@ def _evader_params(evader: str, config: dict, inputs: dict) -> dict:
 def tube(config: dict, out: Path, inputs: dict) -> dict:
     """Solve (or find in hjreach's cache) the value tube every game agent reads, before the
     stages that need it run in parallel and would each solve it."""
-    from evaders.game import GameSolveConfig, game_policy
+    from evaders.value_tube import GameSolveConfig, game_policy
 
     world = WorldConfig()
     _, key = game_policy(
@@ -45,7 +45,7 @@ def tube(config: dict, out: Path, inputs: dict) -> dict:
 
 
 def teacher(config: dict, out: Path, inputs: dict) -> dict:
-    from learning.teacher import TeacherConfig, train
+    from learning.training.teacher import TeacherConfig, train
 
     values = dict(config["values"])
     values["evader_params"] = _evader_params(values["evader"], config, inputs)
@@ -54,7 +54,7 @@ def teacher(config: dict, out: Path, inputs: dict) -> dict:
 
 
 def marl(config: dict, out: Path, inputs: dict) -> dict:
-    from learning.marl import MarlConfig, train
+    from learning.training.marl import MarlConfig, train
 
     values = dict(config["values"], pursuer=str(inputs["teacher"] / "checkpoint.pt"))
     res = train(MarlConfig(**values), out, progress=False)
@@ -62,7 +62,7 @@ def marl(config: dict, out: Path, inputs: dict) -> dict:
 
 
 def student(config: dict, out: Path, inputs: dict) -> dict:
-    from learning.student import GAME_TEACHER, StudentConfig, train
+    from learning.training.student import GAME_TEACHER, StudentConfig, train
 
     values = dict(config["values"])
     if "teacher" in inputs:
@@ -77,34 +77,26 @@ def student(config: dict, out: Path, inputs: dict) -> dict:
 
 
 def pursuer_factory(spec: dict, config: dict, inputs: dict):
-    """(label, zero-argument factory) of a pursuer spec: a trained student or teacher (from the
-    folder of the stage named in inputs), or a registry pursuer."""
+    """(label, zero-argument factory) of a pursuer spec: a registry pursuer, learned ones built
+    from the checkpoint of the stage named in inputs (kind "student" and "teacher": the
+    registry's learned pursuers of those names)."""
+    from learning import agents
+
     kind, label = spec["kind"], spec["label"]
-    if kind == "student":
-        from learning.student import StudentPursuer, load_student_net
-
-        net = load_student_net(inputs[spec["input"]] / "checkpoint.pt")
-        return label, lambda: StudentPursuer(net)
-    if kind == "teacher":
-        from learning.teacher import TeacherPursuer, load_teacher
-
-        policy, _ = load_teacher(inputs[spec["input"]] / "checkpoint.pt")
-        return label, lambda: TeacherPursuer(policy)
-    from learning import pursuers
-
-    params = dict(config.get("game", {}), progress=False) if spec["name"].startswith("game") else {}
-    if "input" in spec:  # a registry pursuer that loads a stage's checkpoint
+    name = kind if kind in ("student", "teacher") else spec["name"]
+    params = dict(config.get("game", {}), progress=False) if name.startswith("game") else {}
+    if "input" in spec:
         params["checkpoint"] = str(inputs[spec["input"]] / "checkpoint.pt")
     if "seed" in spec:
         params["seed"] = spec["seed"]
-    return label, lambda: pursuers.make(spec["name"], **params)
+    return label, lambda: agents.make(name, **params)
 
 
 def evaluate(config: dict, out: Path, inputs: dict) -> dict:
     """Pursuers x evaders on the fixed ICs, with the SPEC camera and filter (pursuers on true
     state ignore it); writes eval.nc."""
-    from learning.evaluate import evaluate as run_eval
-    from learning.evaluate import write_netcdf
+    from learning.eval.evaluate import evaluate as run_eval
+    from learning.eval.evaluate import write_netcdf
 
     ps = [pursuer_factory(p, config, inputs) for p in config["pursuers"]]
     params = {e: _evader_params(e, config, inputs) for e in config["evaders"]}
@@ -122,8 +114,8 @@ def evaluate(config: dict, out: Path, inputs: dict) -> dict:
 def oracles(config: dict, out: Path, inputs: dict) -> dict:
     """Per IC: the HJI game value's time-to-capture, and the clairvoyant bound against each
     non-reactive evader (the minimum-time intercept of its realised path); writes eval.nc."""
-    from learning.evaluate import evaluate as run_eval
-    from learning.evaluate import write_netcdf
+    from learning.eval.evaluate import evaluate as run_eval
+    from learning.eval.evaluate import write_netcdf
 
     params = {"game": dict(config.get("game", {}), progress=False)}
     ds = run_eval(
@@ -164,8 +156,8 @@ def _last(history: list[dict]) -> dict:
 
 def finetune(config: dict, out: Path, inputs: dict) -> dict:
     """A partial-observation student finetuned against a new evader (learning.finetune)."""
-    from learning.finetune import FinetuneConfig
-    from learning.finetune import finetune as run
+    from learning.training.finetune import FinetuneConfig
+    from learning.training.finetune import finetune as run
 
     values = dict(config["values"], student=str(inputs["student"] / "checkpoint.pt"))
     values["evader_params"] = _evader_params(values["evader"], config, inputs)
@@ -175,7 +167,7 @@ def finetune(config: dict, out: Path, inputs: dict) -> dict:
 
 def direct_ppo(config: dict, out: Path, inputs: dict) -> dict:
     """PPO on the partial observations alone, no teacher (learning.direct_ppo)."""
-    from learning.direct_ppo import DirectPPOConfig, train
+    from learning.training.direct_ppo import DirectPPOConfig, train
 
     values = dict(config["values"])
     values["evader_params"] = _evader_params(values["evader"], config, inputs)

@@ -32,7 +32,7 @@ import xarray as xr  # noqa: E402
 
 from evaders.checks import ConfigError  # noqa: E402
 from learning.cli import OneLineParser  # noqa: E402
-from learning.evaluate import write_netcdf  # noqa: E402
+from learning.eval.evaluate import write_netcdf  # noqa: E402
 from studies import collect, pipeline, tables  # noqa: E402
 from studies.cli import add_pipeline_arguments, resolve_preset, run_pipeline, write_command  # noqa: E402
 from studies.plan import MODES, TEST_EVADERS, TRAIN_EVADERS, Plan, student_label  # noqa: E402

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from evaders.marl import MarlActorConfig, MarlEvader, load_actor, save_actor
-from learning.env import PursuitEvasionEnv, WorldConfig
+from learning.world.env import PursuitEvasionEnv, WorldConfig
 
 
 def small_actor(seed=0, **kw):

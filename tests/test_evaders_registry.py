@@ -6,7 +6,7 @@ import pytest
 import torch
 
 import evaders
-from learning.env import PursuitEvasionEnv, WorldConfig
+from learning.world.env import PursuitEvasionEnv, WorldConfig
 
 
 def test_builtin_names():
@@ -82,7 +82,7 @@ def test_plugin_evader_by_module_path_runs_end_to_end(tmp_path, monkeypatch):
     dth = torch.remainder(env.evader_state[:, 2] - th0, 2 * torch.pi)
     torch.testing.assert_close(dth, torch.full_like(dth, 1.0))
     assert env.future.shape == (32, 8, 3)
-    from learning.evaluate import evaluate
+    from learning.eval.evaluate import evaluate
 
     ds = evaluate(["pure-pursuit"], ["my_plugin_evaders:Circler"], n_ic=16)
     assert ds.sizes["ic"] == 16 and bool(ds.captured.any())

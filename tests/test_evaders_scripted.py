@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from evaders.base import WorldSpec
-from learning.env import PursuitEvasionEnv, WorldConfig
+from learning.world.env import PursuitEvasionEnv, WorldConfig
 
 
 def executed_commands(evader, n=400, steps=100, **params):
@@ -152,7 +152,7 @@ def test_reset_subset_only_changes_those_envs(name):
 def test_streams_do_not_depend_on_the_privileged_future(name):
     """A world without the privileged future (evaluation of students) draws the same random
     episodes as one with it (teachers), so every pursuer meets the same evader."""
-    from learning.env import PursuitEvasionEnv, WorldConfig
+    from learning.world.env import PursuitEvasionEnv, WorldConfig
 
     paths = []
     for k in (0, 8):

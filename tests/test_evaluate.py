@@ -7,9 +7,10 @@ import pytest
 import torch
 import xarray as xr
 
-from learning import pursuers
-from learning.env import WorldConfig
-from learning.evaluate import evaluate, initial_conditions, main, run_episodes, write_netcdf
+from learning import agents
+from learning.eval.evaluate import evaluate, main, write_netcdf
+from learning.world.env import WorldConfig
+from learning.world.episodes import initial_conditions, run_episodes
 
 
 def test_initial_conditions_are_the_spec_protocol():
@@ -27,7 +28,7 @@ def test_pure_pursuit_capture_time_dead_ahead_matches_closed_form():
     d0 = torch.tensor([2.03, 3.13, 4.45, 5.97], dtype=torch.float64)  # clear of the 0.8 m edge
     ics = torch.stack((d0, torch.zeros(4), torch.zeros(4)), -1).double()
     world = WorldConfig(dtype="float64")
-    p = pursuers.make("pure-pursuit")
+    p = agents.make("pure-pursuit")
     out = run_episodes(p, evaders_make("straight"), ics, world, None)
     steps = np.floor((d0.numpy() - 0.8) / (0.5 * 0.2) + 1e-9) + 1  # first step with gap < 0.8
     np.testing.assert_allclose(out["time_to_capture"], steps * 0.2, atol=1e-9)

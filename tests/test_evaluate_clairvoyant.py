@@ -5,8 +5,8 @@ import pytest
 import torch
 
 from evaders.unicycle import arc_step
-from learning.clairvoyant import ClairvoyantSolver, evader_path
-from learning.evaluate import evaluate
+from learning.eval.clairvoyant import ClairvoyantSolver, evader_path
+from learning.eval.evaluate import evaluate
 
 
 def straight_path(d0, steps=100, v=2.5, dt=0.2):

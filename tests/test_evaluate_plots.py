@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from learning import replay
-from learning.evaluate import evaluate
+from learning.eval import replay
+from learning.eval.evaluate import evaluate
 from studies.plots import capture_heatmaps
 
 

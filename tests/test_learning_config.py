@@ -5,11 +5,11 @@ import torch
 
 from evaders.checks import ConfigError
 from learning import checkpoints
-from learning.student import StudentConfig
-from learning.student import main as student_main
-from learning.teacher import TeacherConfig
-from learning.teacher import main as teacher_main
-from learning.teacher import train as train_teacher
+from learning.training.student import StudentConfig
+from learning.training.student import main as student_main
+from learning.training.teacher import TeacherConfig
+from learning.training.teacher import main as teacher_main
+from learning.training.teacher import train as train_teacher
 
 
 @pytest.mark.parametrize(

@@ -8,19 +8,19 @@ import pytest
 import torch
 
 from evaders.checks import ConfigError
-from learning import checkpoints
-from learning import pursuers as pursuers_pkg
-from learning.direct_ppo import DirectPPOConfig, DirectPPOPursuer
-from learning.direct_ppo import main as direct_main
-from learning.direct_ppo import train as train_direct
-from learning.env import WorldConfig
-from learning.evaluate import evaluate
-from learning.finetune import FinetuneConfig, encoder_parameters, finetune
-from learning.finetune import main as finetune_main
-from learning.student import StudentConfig, evaluate_student, load_student
-from learning.student import train as train_student
-from learning.teacher import TeacherConfig
-from learning.teacher import train as train_teacher
+from learning import agents, checkpoints
+from learning.agents.learned import DirectPPOPursuer
+from learning.eval.evaluate import evaluate
+from learning.training.direct_ppo import DirectPPOConfig
+from learning.training.direct_ppo import main as direct_main
+from learning.training.direct_ppo import train as train_direct
+from learning.training.finetune import FinetuneConfig, encoder_parameters, finetune
+from learning.training.finetune import main as finetune_main
+from learning.training.student import StudentConfig, evaluate_student, load_student
+from learning.training.student import train as train_student
+from learning.training.teacher import TeacherConfig
+from learning.training.teacher import train as train_teacher
+from learning.world.env import WorldConfig
 
 
 @pytest.fixture(scope="module")
@@ -131,11 +131,16 @@ def test_direct_ppo_trains_resumes_and_evaluates_with_sensing(tmp_path):
         ["direct-ppo", "random-action"], ["random"], 10, params={"direct-ppo": {"checkpoint": ck}}
     )
     assert ds.captured.shape == (2, 1, 10)
+    # built from its checkpoint it brings its camera and filter, even into a world without one
+    own = evaluate(
+        ["direct-ppo"], ["random"], 10, sensing=None, params={"direct-ppo": {"checkpoint": ck}}
+    )
+    assert (own.min_distance.values == ds.min_distance.sel(pursuer=["direct-ppo"]).values).all()
+    assert "pursuer_sensing" in own.attrs and "pursuer_sensing" not in ds.attrs
+    # one built by hand from the network alone has none, and says what is missing
+    bare = DirectPPOPursuer(DirectPPOPursuer.load(ck).policy)
     with pytest.raises(ValueError, match="sensing"):
-        evaluate(
-            ["direct-ppo"], ["random"], 5, sensing=None, params={"direct-ppo": {"checkpoint": ck}}
-        )
-    assert isinstance(DirectPPOPursuer.load(ck), DirectPPOPursuer)
+        evaluate([("bare", lambda: bare)], ["random"], 5, sensing=None)
 
 
 def test_random_action_pursuer_is_within_bounds_and_deterministic_per_seed():
@@ -146,7 +151,7 @@ def test_random_action_pursuer_is_within_bounds_and_deterministic_per_seed():
         rel = torch.zeros(64, 3, dtype=torch.float64)
 
     def draw(seed, steps=20):
-        p = pursuers_pkg.make("random-action", seed=seed)
+        p = agents.make("random-action", seed=seed)
         p.bind(world)
         return torch.stack([p.act(Obs) for _ in range(steps)])
 
@@ -157,4 +162,4 @@ def test_random_action_pursuer_is_within_bounds_and_deterministic_per_seed():
     assert torch.equal(u, draw(0)) and not torch.equal(u, draw(1))
     assert u[..., 1].std() > 0.3 * (lim.w[1] - lim.w[0]) / np.sqrt(12)
     with pytest.raises(ConfigError, match=r"RandomAction\.seed"):
-        pursuers_pkg.make("random-action", seed=-1)
+        agents.make("random-action", seed=-1)

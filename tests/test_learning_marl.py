@@ -12,11 +12,12 @@ import evaders
 from evaders.base import Evader
 from evaders.checks import ConfigError
 from learning import checkpoints
-from learning.env import PursuitEvasionEnv, WorldConfig
-from learning.evaluate import evaluate
-from learning.marl import MarlConfig, evader_reward, main, train
-from learning.teacher import TeacherConfig, TeacherPursuer, load_teacher
-from learning.teacher import train as train_teacher
+from learning.agents.learned import TeacherPursuer
+from learning.eval.evaluate import evaluate
+from learning.training.marl import MarlConfig, evader_reward, main, train
+from learning.training.teacher import TeacherConfig, load_teacher
+from learning.training.teacher import train as train_teacher
+from learning.world.env import PursuitEvasionEnv, WorldConfig
 
 
 @pytest.fixture(scope="module")

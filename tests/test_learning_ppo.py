@@ -5,11 +5,11 @@ import math
 import numpy as np
 import torch
 
-from learning.features import ActionScale
-from learning.networks import ActorCritic, NetConfig
-from learning.ppo import gaussian_log_prob
-from learning.storage import RolloutStorage
-from learning.teacher import TeacherConfig, greedy_eval, train
+from learning.agents.networks import ActorCritic, NetConfig
+from learning.training.ppo import gaussian_log_prob
+from learning.training.storage import RolloutStorage
+from learning.training.teacher import TeacherConfig, greedy_eval, train
+from learning.world.features import ActionScale
 
 
 def test_ppo_beats_the_random_initial_policy_vs_the_random_evader(tmp_path):

@@ -6,10 +6,10 @@ import pytest
 import torch
 
 from learning import checkpoints
-from learning.student import StudentConfig
-from learning.student import train as train_student
-from learning.teacher import TeacherConfig
-from learning.teacher import train as train_teacher
+from learning.training.student import StudentConfig
+from learning.training.student import train as train_student
+from learning.training.teacher import TeacherConfig
+from learning.training.teacher import train as train_teacher
 
 
 def _same(a, b):

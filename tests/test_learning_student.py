@@ -4,18 +4,15 @@ import pytest
 import torch
 
 from evaders.checks import ConfigError
-from learning import networks
-from learning.networks import Student, StudentNetConfig
-from learning.student import (
-    StudentConfig,
-    StudentPursuer,
-    load_student,
-    load_student_net,
-    student_obs,
-)
-from learning.student import train as train_student
-from learning.teacher import TeacherConfig
-from learning.teacher import train as train_teacher
+from learning import agents
+from learning.agents import networks
+from learning.agents.learned import StudentPursuer
+from learning.agents.networks import Student, StudentNetConfig
+from learning.training.student import StudentConfig, load_student
+from learning.training.student import train as train_student
+from learning.training.teacher import TeacherConfig
+from learning.training.teacher import train as train_teacher
+from learning.world.features import student_obs
 
 
 def test_sequence_in_two_chunks_equals_one_sequence_and_starts_zero_the_state():
@@ -75,8 +72,8 @@ def test_partial_student_pursuer_needs_sensing_and_resets_per_env():
     cfg = TeacherConfig()
     world = cfg.world(0, 4)
     p.bind(world)
-    from learning.env import PursuitEvasionEnv
-    from learning.sensing import SensingConfig
+    from learning.world.env import PursuitEvasionEnv
+    from learning.world.sensing import SensingConfig
 
     env = PursuitEvasionEnv(world, "random", sensing=SensingConfig())
     obs = env.reset()
@@ -108,7 +105,7 @@ def test_student_distillation_reduces_the_action_loss(tmp_path):
     # the same; the full config, which needs the teacher, says what is missing
     net, _ = load_student(tmp_path / "s" / "checkpoint.pt")
     (tmp_path / "t").rename(tmp_path / "gone")
-    moved = load_student_net(tmp_path / "s" / "checkpoint.pt")
+    moved = agents.make("student", checkpoint=tmp_path / "s" / "checkpoint.pt").student
     for a, b in zip(net.state_dict().values(), moved.state_dict().values(), strict=True):
         torch.testing.assert_close(a, b, rtol=0, atol=0)
     assert moved.mode == net.mode and not moved.training

@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 import torch
 
-from learning.env import PursuitEvasionEnv, WorldConfig
-from learning.sensing import (
+from learning.world.env import PursuitEvasionEnv, WorldConfig
+from learning.world.sensing import (
     Detector,
     DetectorConfig,
     KalmanConfig,

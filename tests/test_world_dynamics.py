@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from evaders.unicycle import arc_step, relative_state, rollout, to_global, wrap_angle
-from learning.env import PursuitEvasionEnv, WorldConfig
+from learning.world.env import PursuitEvasionEnv, WorldConfig
 
 
 def analytic_arc(x, y, th, v, w, dt):
@@ -275,8 +275,8 @@ def test_bad_world_config_is_rejected_with_a_clear_message(kw, match):
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device on this machine")
 def test_cuda_runs_and_matches_cpu_for_deterministic_evaders():
-    from learning.evaluate import evaluate
-    from learning.sensing import SensingConfig
+    from learning.eval.evaluate import evaluate
+    from learning.world.sensing import SensingConfig
 
     out = {}
     for device in ("cpu", "cuda"):

@@ -14,10 +14,10 @@ import torch
 
 import evaders
 from evaders.base import EvaderObs
-from evaders.game import GameSolveConfig, game_policy, in_grid
-from learning import pursuers
-from learning.env import PursuitEvasionEnv, WorldConfig
-from learning.evaluate import evaluate
+from evaders.value_tube import GameSolveConfig, game_policy, in_grid
+from learning import agents
+from learning.eval.evaluate import evaluate
+from learning.world.env import PursuitEvasionEnv, WorldConfig
 
 WORLD = WorldConfig(episode_steps=50)
 
@@ -55,7 +55,7 @@ def test_agents_query_the_tube_in_the_game_frame_with_time_to_go(solve, policy):
         WorldConfig(num_envs=64, episode_steps=50, auto_reset=False), "game", **solve
     )
     obs = env.reset()
-    p = pursuers.make("game", **solve)
+    p = agents.make("game", **solve)
     p.bind(env.config)
     for _ in range(7):  # move off the initial frame first
         obs, *_ = env.step(p.act(obs))
@@ -74,7 +74,7 @@ def test_fallbacks_outside_the_grid(solve):
     u = ev.act(EvaderObs(pursuer, far, torch.zeros(2, dtype=torch.long), 0.2, 10.0))
     assert torch.all(u[:, 0] == 2.5)
     assert u[0, 1] == -2.0 and u[1, 1] == -2.0  # both turn to head straight away
-    p = pursuers.make("game", **solve)
+    p = agents.make("game", **solve)
     p.bind(WORLD)
 
     class Obs:
@@ -82,7 +82,7 @@ def test_fallbacks_outside_the_grid(solve):
         time_to_go = torch.full((2,), 5.0)
         estimate = None
 
-    pp = pursuers.make("pure-pursuit")
+    pp = agents.make("pure-pursuit")
     pp.bind(WORLD)
     torch.testing.assert_close(p.act(Obs), pp.act(Obs))
 
@@ -131,7 +131,7 @@ def _capture_steps(world, solve):
     """Game pursuer vs game evader from the world's fixed starts: each episode's capture step
     (-1 if never)."""
     env = PursuitEvasionEnv(world, "game", **solve)
-    pursuer = pursuers.make("game", **solve)
+    pursuer = agents.make("game", **solve)
     pursuer.bind(world)
     obs = env.reset()
     steps = torch.full((world.num_envs,), -1)

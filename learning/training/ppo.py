@@ -10,8 +10,8 @@ import torch
 from torch import Tensor
 
 from evaders.checks import check_choice, check_int, check_number
-from learning.networks import ActorCritic
-from learning.storage import RolloutStorage
+from learning.agents.networks import ActorCritic
+from learning.training.storage import RolloutStorage
 
 
 @dataclass(frozen=True)
@@ -58,6 +58,19 @@ class PPO:
         self.config = config
         self.lr = config.lr
         self.optimizer = torch.optim.Adam(policy.parameters(), lr=config.lr)
+
+    def state(self) -> dict:
+        """The checkpoint fields of a PPO run: weights, optimiser and the adapted lr."""
+        return {
+            "model": self.policy.state_dict(),
+            "optimizer": self.optimizer.state_dict(),
+            "lr": self.lr,
+        }
+
+    def load_state(self, ck: dict) -> None:
+        self.policy.load_state_dict(ck["model"])
+        self.optimizer.load_state_dict(ck["optimizer"])
+        self.lr = float(ck["lr"])
 
     def update(self, storage: RolloutStorage, generator: torch.Generator) -> dict[str, float]:
         cfg, pol = self.config, self.policy

@@ -20,7 +20,7 @@ import torch
 from torch import Tensor, nn
 
 from evaders.checks import ConfigError, check_choice, check_int, check_number
-from learning.features import REL_DIM, VAR_DIM
+from learning.world.features import REL_DIM, VAR_DIM
 
 ARCHS = ("lookahead", "reactive", "lookback")
 ACTION_DIM = 2
@@ -261,3 +261,16 @@ class Student(nn.Module):
             zs.append(z)
             acts.append(a)
         return torch.stack(zs), torch.stack(acts)
+
+
+#: direct PPO's architectures -> the ActorCritic arch they are built on
+DIRECT_ARCHS = {"feedforward": "reactive", "recurrent": "lookback"}
+
+
+def direct_actor_critic(arch: str, config: NetConfig) -> ActorCritic:
+    """Direct PPO's actor-critic: both see only the partial observation (Kalman mean,
+    log-variance, detection flag) and the previous action, no privileged input."""
+    check_choice("direct_actor_critic", "arch", arch, tuple(DIRECT_ARCHS))
+    base, obs = DIRECT_ARCHS[arch], student_obs_dim("partial")
+    extra = ACTION_DIM if base == "reactive" else 0  # lookback appends the action itself
+    return ActorCritic(base, 0, config, obs_dim=obs + extra, critic_dim=obs + ACTION_DIM)

@@ -34,7 +34,7 @@ from evaders.unicycle import (
     wrap_angle,
     wrap_angle_,
 )
-from learning.sensing import Detector, KalmanFilter, SensingConfig
+from learning.world.sensing import Detector, KalmanFilter, SensingConfig
 
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
 

@@ -32,6 +32,12 @@ class RolloutStorage:
         self.log_std = None  # the policy's log-std while the rollout was taken
         self.t = 0
 
+    def to(self, device) -> RolloutStorage:
+        for k, v in vars(self).items():
+            if isinstance(v, Tensor):
+                setattr(self, k, v.to(device))
+        return self
+
     def add(self, actor_obs, critic_obs, starts, action, mu, log_prob, value, reward, done):
         t = self.t
         self.actor_obs[t] = actor_obs

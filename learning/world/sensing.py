@@ -211,3 +211,8 @@ class KalmanFilter:
     def step(self, u_t: Tensor, y_t: Tensor, detected: Tensor) -> None:
         self.predict(u_t)
         self.update(y_t, detected)
+
+
+def camera(fov: float, init_mean: str = "truth") -> SensingConfig:
+    """The SPEC camera and filter with another field of view [rad] and initial filter mean."""
+    return SensingConfig(detector=DetectorConfig(fov=fov), kalman=KalmanConfig(init_mean=init_mean))

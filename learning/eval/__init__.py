@@ -1,0 +1,2 @@
+"""Evaluation over fixed initial conditions (evaluate), the clairvoyant oracle (clairvoyant)
+and the episode viewer (replay)."""

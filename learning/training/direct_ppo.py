@@ -1,0 +1,146 @@
+"""PPO directly on partial observations, no teacher (SPEC C7: it "never beat random").
+
+    python -m learning.direct_ppo --preset quick --evader random --arch feedforward --seed 0 \
+        --out runs/direct-ppo-random [--device cuda] [--iterations N] [--max-minutes M]
+
+Actor and critic see only what the partial student sees: the Kalman filter's mean and (log)
+covariance under the limited field of view, this step's detection flag and the previous action
+(arch "feedforward": one MLP on them; "recurrent": an LSTM over them, like the lookback
+teacher). Rewards and PPO are the teacher's (learning.training.teacher.PPORun), segments,
+checkpoints, resume and curves learning.training.loop's. Evaluate through the registry:
+`agents.make("direct-ppo", checkpoint=PATH)`, which brings the camera and filter it was trained
+with; compare with the "random-action" pursuer.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+import evaders as evaders_pkg
+from evaders.checks import ConfigError, check_choice, check_int, check_number
+from evaders.registry import check_evader
+from learning.agents.learned import DirectPPOPursuer
+from learning.agents.networks import DIRECT_ARCHS, ActorCritic, NetConfig, direct_actor_critic
+from learning.cli import OneLineParser, add_run_arguments, overrides, run_training
+from learning.training import loop, presets
+from learning.training.ppo import PPOConfig
+from learning.training.teacher import PPORun
+from learning.world.env import WorldConfig
+from learning.world.episodes import capture_stats
+from learning.world.features import PartialObs
+from learning.world.sensing import SensingConfig, camera
+
+
+@dataclass(frozen=True)
+class DirectPPOConfig(presets.PresetConfig):
+    PRESETS = presets.DIRECT_PPO
+    NESTED = ("net", "ppo")
+
+    evader: str = "random"
+    arch: str = "feedforward"  # "feedforward" or "recurrent"
+    seed: int = 0
+    num_envs: int = 1024
+    iterations: int = 200
+    checkpoint_every: int = 25
+    eval_every: int = 20
+    eval_ics: int = 500
+    max_minutes: float = 0.0
+    fov: float = 1.54  # [rad] the camera
+    kf_init: str = "truth"  # the filter's initial mean: "truth" (the SPEC world) or "zero"
+    reward_scale: float = 1.0
+    device: str = "cpu"
+    evader_params: dict = field(default_factory=dict)
+    net: NetConfig = field(default_factory=NetConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+
+    def __post_init__(self) -> None:
+        c = "DirectPPOConfig"
+        check_evader(c, self.evader)
+        check_choice(c, "arch", self.arch, tuple(DIRECT_ARCHS))
+        check_int(c, "seed", self.seed, 0)
+        check_int(c, "num_envs", self.num_envs, 1)
+        check_int(c, "iterations", self.iterations, 1)
+        check_int(c, "checkpoint_every", self.checkpoint_every, 1)
+        check_int(c, "eval_every", self.eval_every, 0)
+        check_int(c, "eval_ics", self.eval_ics, 1)
+        check_number(c, "max_minutes", self.max_minutes, 0.0, math.inf)
+        check_number(c, "fov", self.fov, 0.0, 2 * math.pi, lo_open=True)
+        check_choice(c, "kf_init", self.kf_init, ("truth", "zero"))
+        check_number(c, "reward_scale", self.reward_scale, 0.0, 1e6, lo_open=True)
+        if isinstance(self.net, dict):
+            object.__setattr__(self, "net", NetConfig(**self.net))
+        if isinstance(self.ppo, dict):
+            object.__setattr__(self, "ppo", PPOConfig(**self.ppo))
+        units = self.num_envs * (1 if self.arch == "recurrent" else self.ppo.steps_per_env)
+        if self.ppo.minibatches > units:
+            raise ConfigError(
+                f"{c}.ppo.minibatches = {self.ppo.minibatches} exceeds the rollout's "
+                f"{'environments' if self.arch == 'recurrent' else 'samples'}"
+            )
+        presets.check_device(c, self.device)
+
+    def world(self, seed: int, num_envs: int | None = None) -> WorldConfig:
+        return WorldConfig(
+            num_envs=num_envs or self.num_envs,
+            future_steps=0,  # nobody sees the future
+            stagger_start=True,
+            seed=seed,
+            device=self.device,
+        )
+
+    def sensing(self) -> SensingConfig:
+        return camera(self.fov, self.kf_init)
+
+
+def greedy_eval(policy: ActorCritic, cfg: DirectPPOConfig, n_ics: int, evader: str = ""):
+    """(capture rate, mean time-to-capture) of the greedy policy on the fixed ICs (seed 0), with
+    the config's sensing."""
+    ev = evaders_pkg.make(evader or cfg.evader, **cfg.evader_params)
+    pursuer = DirectPPOPursuer(policy, cfg.sensing())
+    world = cfg.world(0, n_ics)
+    return capture_stats(loop.fixed_ic_episodes(pursuer, ev, world, cfg.sensing(), policy))
+
+
+def train(
+    cfg: DirectPPOConfig,
+    out: str | Path,
+    *,
+    progress: bool = True,
+    resume: bool = True,
+    stop_after: int | None = None,
+) -> dict:
+    """Train (or resume) and return {'policy', 'history', 'checkpoint'} (learning.training.loop)."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(cfg.seed)
+        policy = direct_actor_critic(cfg.arch, cfg.net).to(torch.device(cfg.device))
+
+    def evaluate(policy):
+        cap, ttc = greedy_eval(policy, cfg, cfg.eval_ics)
+        return {"eval_capture_rate": cap, "eval_mean_ttc": ttc}
+
+    build = PartialObs(policy.arch)
+    algo = PPORun(cfg, policy, build, kind="direct-ppo", evaluate=evaluate, sensing=cfg.sensing())
+    return loop.run(algo, out, progress=progress, resume=resume, stop_after=stop_after)
+
+
+def main(argv=None) -> int:
+    ap = OneLineParser(prog="python -m learning.direct_ppo", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--preset", default="quick")
+    ap.add_argument("--evader", default="random")
+    ap.add_argument("--arch", default="feedforward")
+    ap.add_argument("--kf-init", default="truth", help="the filter's initial mean: truth, zero")
+    add_run_arguments(ap)
+    args = ap.parse_args(argv)
+    over = dict(
+        evader=args.evader, arch=args.arch, kf_init=args.kf_init, seed=args.seed, device=args.device
+    )
+    over.update(overrides(args))
+    return run_training(ap, args, lambda: DirectPPOConfig.from_preset(args.preset, **over), train)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,234 @@
+"""The one training loop every algorithm runs on (teacher PPO, direct PPO, MARL, DAgger,
+finetuning): segments, resume, checkpoints, curves, stop rules and greedy evaluation.
+
+Determinism and resume: a run is cut into segments of `checkpoint_every` iterations. Each
+segment builds its world and its random generators afresh from (seed, segment index), and a
+checkpoint is written at the end of every segment. A killed run therefore resumes at a segment
+boundary with exactly the state an uninterrupted run has there, and ends with the same weights.
+(The price: episodes running at a boundary are cut, once per segment.)
+
+An algorithm is a `Training`: what its checkpoint holds, how a segment starts, one iteration
+(returning the numbers of its curve row) and its greedy evaluation. `run` does the rest:
+
+    rows: iteration, env_steps, [data_minutes], wall_s, <the iteration's numbers>, [eval_...]
+
+A run stops after `iterations`, or once `max_minutes` of wall-clock have passed; the last
+checkpoint is then marked final and re-running returns it untouched.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import time
+from abc import ABC, abstractmethod
+from pathlib import Path
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from evaders.checks import ConfigError
+from learning import checkpoints
+from learning.training import curves
+from learning.world.env import WorldConfig
+from learning.world.episodes import initial_conditions, run_episodes
+from learning.world.sensing import SensingConfig
+
+
+def segment_seed(seed: int, segment: int) -> int:
+    return int(np.random.SeedSequence([seed, segment]).generate_state(1)[0])
+
+
+class EpisodeStats:
+    """The episodes that end during a rollout and how many were captures. The first episode of
+    each env after a segment's reset runs on a staggered clock (cut short); only episodes begun
+    by an ordinary reset are counted. With returns=True it also sums each episode's reward."""
+
+    def __init__(self, n: int, device, returns: bool = False):
+        self.whole = torch.zeros(n, dtype=torch.bool, device=device)
+        self.ep_ret = torch.zeros(n, device=device) if returns else None
+        self.begin()
+
+    def begin(self) -> None:
+        self.ended, self.caught, self.returns = 0, 0, []
+
+    def step(self, done: Tensor, captured: Tensor, reward: Tensor | None = None) -> None:
+        if self.ep_ret is not None:
+            self.ep_ret += reward
+        if done.any():
+            counted = done & self.whole
+            self.ended += int(counted.sum())
+            self.caught += int((captured & counted).sum())
+            if self.ep_ret is not None:
+                self.returns.append(self.ep_ret[counted].clone())
+                self.ep_ret[done] = 0.0
+            self.whole |= done
+
+    def row(self) -> dict:
+        row = {}
+        if self.ep_ret is not None:
+            row["reward"] = float(torch.cat(self.returns).mean()) if self.ended else math.nan
+        row["capture_rate"] = self.caught / self.ended if self.ended else math.nan
+        row["episodes"] = self.ended
+        return row
+
+
+def fixed_ic_episodes(pursuer, evader, world: WorldConfig, sensing: SensingConfig | None,
+                      module: torch.nn.Module) -> dict:  # fmt: skip
+    """run_episodes on the fixed evaluation ICs (seed 0) of `world` (num_envs of them), with
+    `module` in eval mode meanwhile: the same ICs and random streams as learning.eval."""
+    world = dataclasses.replace(world, seed=0, stagger_start=False)
+    ics = initial_conditions(world.num_envs, 0, world)
+    was = module.training
+    module.eval()
+    try:
+        return run_episodes(pursuer, evader, ics, world, sensing)
+    finally:
+        module.train(was)
+
+
+class Training(ABC):
+    """One algorithm on the loop. `cfg` has the run fields: seed, iterations,
+    checkpoint_every, eval_every, max_minutes and to_dict()."""
+
+    kind: str  # the checkpoint's kind
+    label: str  # the curve's label
+    desc: str  # the progress bar's
+    metrics: tuple[str, ...]  # curves.png rows
+    samples: int  # env steps per iteration
+    data_dt: float | None = None  # set: rows also give data_minutes (simulated experience)
+    # the checkpoint field that identifies the run ("config"; finetuning keeps the student's
+    # config there, so that its checkpoint is a student checkpoint, and its own elsewhere)
+    identity = "config"
+
+    def __init__(self, cfg):
+        self.cfg = cfg
+
+    def checkpoint_config(self) -> dict:
+        return self.cfg.to_dict()
+
+    @abstractmethod
+    def state(self) -> dict:
+        """What a checkpoint holds besides the config, iteration, history and final flag."""
+
+    @abstractmethod
+    def load_state(self, ck: dict) -> None: ...
+
+    @abstractmethod
+    def segment(self, seed: int) -> None:
+        """Build the world and generators of a segment from its seed."""
+
+    @abstractmethod
+    def iteration(self, it: int) -> dict:
+        """One iteration (0-based) -> its numbers for the curve row."""
+
+    @abstractmethod
+    def evaluate(self) -> dict:
+        """Greedy evaluation numbers (eval_capture_rate, ...) added to a row."""
+
+    @abstractmethod
+    def result(self, complete: bool) -> dict:
+        """What the run returns besides history and checkpoint."""
+
+    def first_row(self) -> dict | None:
+        """A row 0 before any training (None: none)."""
+        return None
+
+    def postfix(self, row: dict) -> dict:
+        return {"capture": f"{row.get('eval_capture_rate', row['capture_rate']):.3f}"}
+
+    def saving(self, iteration: int) -> None:  # noqa: B027 - most algorithms write nothing more
+        """Called before each checkpoint, to write what else the run leaves in `out` (before,
+        so that a kill between the two leaves a checkpoint that rewrites it on resume)."""
+
+
+def run(algo: Training, out: str | Path, *, progress: bool = True, resume: bool = True,
+        stop_after: int | None = None) -> dict:  # fmt: skip
+    """Train (or resume) -> {**algo.result(...), 'history', 'checkpoint'}.
+
+    stop_after: return after this many iterations of *this* call without a final checkpoint,
+    as a kill would (for resume tests)."""
+    cfg, out = algo.cfg, Path(out)
+    ck_path = out / "checkpoint.pt"
+    history: list[dict] = []
+    start, wall0 = 0, 0.0
+    if resume and ck_path.exists():
+        ck = checkpoints.load(ck_path, algo.kind, "checkpoint")
+        _check_identity(algo, ck, ck_path)
+        algo.load_state(ck)
+        start, history = int(ck["iteration"]), list(ck["history"])
+        wall0 = history[-1]["wall_s"] if history else 0.0
+        if ck.get("final"):
+            return {**algo.result(True), "history": history, "checkpoint": ck_path}
+
+    t0 = time.perf_counter() - wall0
+    if start == 0:
+        first = algo.first_row()
+        if first is not None:
+            history = [first]
+            t0 = time.perf_counter()  # row 0's evaluation is not training time
+    bar = curves.progress(cfg.iterations, start, algo.desc, progress)
+    done_here = 0
+    for it in range(start, cfg.iterations):
+        if it % cfg.checkpoint_every == 0 or done_here == 0:
+            algo.segment(segment_seed(cfg.seed, it // cfg.checkpoint_every))
+        numbers = algo.iteration(it)
+        row = {"iteration": it + 1, "env_steps": (it + 1) * algo.samples}
+        if algo.data_dt is not None:
+            row["data_minutes"] = row["env_steps"] * algo.data_dt / 60
+        row["wall_s"] = time.perf_counter() - t0
+        row.update(numbers)
+        final = it + 1 == cfg.iterations or (
+            cfg.max_minutes > 0 and row["wall_s"] >= 60 * cfg.max_minutes
+        )
+        if cfg.eval_every and ((it + 1) % cfg.eval_every == 0 or final):
+            row.update(algo.evaluate())
+        history.append(row)
+        bar.update(1)
+        bar.set_postfix(**algo.postfix(row))
+        done_here += 1
+        if stop_after is not None and done_here >= stop_after and not final:
+            bar.close()
+            return {**algo.result(False), "history": history, "checkpoint": None}
+        if (it + 1) % cfg.checkpoint_every == 0 or final:
+            _save(algo, ck_path, it + 1, history, final)
+            curves.write_csv(history, out / "curves.csv")
+        if final:
+            break
+    bar.close()
+    curves.write_csv(history, out / "curves.csv")
+    curves.plot_curves({algo.label: history}, out / "curves.png", algo.metrics)
+    return {**algo.result(True), "history": history, "checkpoint": ck_path}
+
+
+def _check_identity(algo: Training, ck: dict, ck_path: Path) -> None:
+    mine = algo.cfg.to_dict()
+    if algo.identity == "config":
+        theirs, what = ck["config"], "config"
+    else:
+        theirs, what = json.loads(ck.get(algo.identity) or "{}"), f"{algo.identity} config"
+    if theirs != mine:
+        diff = [k for k in mine if theirs.get(k) != mine[k]]
+        raise ConfigError(
+            f"{ck_path} was made by a different {what} (fields: {', '.join(diff)}); "
+            "use another --out or remove it"
+        )
+
+
+def _save(algo: Training, path: Path, iteration: int, history: list, final: bool) -> None:
+    algo.saving(iteration)
+    extra = {}
+    if algo.identity != "config":
+        extra[algo.identity] = json.dumps(algo.cfg.to_dict())
+    checkpoints.save(
+        path,
+        algo.kind,
+        algo.checkpoint_config(),
+        **algo.state(),
+        iteration=iteration,
+        history=history,
+        final=final,
+        **extra,
+    )

@@ -1,0 +1,368 @@
+"""The DAgger student: a recurrent policy distilled from a teacher, on true state ("full") or on
+the Kalman filter's mean and covariance under a limited field of view ("partial").
+
+    python -m learning.student --preset quick --teacher runs/teacher-random/checkpoint.pt \
+        --mode partial --seed 0 --out runs/student-random [--evader dubins] [--device cuda]
+    python -m learning.student --teacher game --mode partial --out runs/student-game
+
+The student's LSTM reads, every step, its observation and the action it took last, and keeps
+its state over the whole episode: it is zeroed only where an episode starts, never every
+rollout (the release restarts it every 10 steps). Each iteration rolls the world forward
+`chunk_steps` steps (the executed action is the teacher's with probability beta, else the
+student's), then takes one truncated-BPTT step over the chunk from the LSTM state the chunk
+began with. Loss: MSE(z_hat, z*) + MSE(a, a_teacher) with z* = E*(future) of a lookahead
+teacher; action only for teachers without a latent (reactive, the HJI game pursuer).
+Segments, checkpoints and resume: learning.training.loop. The trained student plays as
+`agents.make("student", checkpoint=...)`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+from torch import Tensor
+
+import evaders as evaders_pkg
+from evaders.checks import ConfigError, check_choice, check_int, check_number
+from evaders.registry import check_evader
+from learning import checkpoints
+from learning.agents.game import GamePursuer
+from learning.agents.learned import StudentPursuer, TeacherPursuer, student_net
+from learning.agents.networks import Student, StudentNetConfig
+from learning.cli import RUN_OVERRIDES, OneLineParser, add_run_arguments, overrides, run_training
+from learning.training import loop, presets
+from learning.training.teacher import load_teacher
+from learning.world.env import PursuitEvasionEnv, WorldConfig
+from learning.world.episodes import capture_stats
+from learning.world.features import ActionScale, student_obs
+from learning.world.sensing import SensingConfig, camera
+
+GAME_TEACHER = "game"  # the HJI game pursuer of learning.pursuers, instead of a checkpoint
+
+
+@dataclass(frozen=True)
+class StudentConfig(presets.PresetConfig):
+    PRESETS = presets.STUDENT
+    NESTED = ("net",)
+
+    teacher: str = GAME_TEACHER  # a teacher checkpoint path, or "game"
+    mode: str = "partial"  # "full": true relative state; "partial": KF estimate, limited FOV
+    evader: str = ""  # "": the teacher's evader ("game" for the game teacher)
+    seed: int = 0
+    num_envs: int = 256
+    iterations: int = 1500
+    chunk_steps: int = 20  # steps per rollout and per truncated-BPTT window
+    lr: float = 5e-3
+    lr_milestones: tuple[float, float] = (0.4, 0.8)  # fractions of the run
+    lr_decay: float = 0.2
+    beta_start: float = 0.0  # probability the teacher's action is executed
+    beta_end: float = 0.0
+    beta_decay: float = 0.0  # fraction of the run over which beta goes linearly start -> end
+    latent_coef: float = 1.0
+    max_grad_norm: float = 1.0
+    fov: float = 1.54  # [rad] the camera of the partial mode
+    checkpoint_every: int = 100
+    eval_every: int = 100
+    eval_ics: int = 500
+    max_minutes: float = 0.0
+    device: str = "cpu"
+    evader_params: dict = field(default_factory=dict)
+    teacher_params: dict = field(default_factory=dict)  # the game teacher's solve parameters
+    net: StudentNetConfig = field(default_factory=StudentNetConfig)
+
+    def __post_init__(self) -> None:
+        c = "StudentConfig"
+        check_choice(c, "mode", self.mode, ("full", "partial"))
+        check_int(c, "seed", self.seed, 0)
+        check_int(c, "num_envs", self.num_envs, 1)
+        check_int(c, "iterations", self.iterations, 1)
+        check_int(c, "chunk_steps", self.chunk_steps, 1)
+        check_number(c, "lr", self.lr, 0.0, 1.0, lo_open=True)
+        for i, m in enumerate(self.lr_milestones):
+            check_number(c, f"lr_milestones[{i}]", m, 0.0, 1.0)
+        object.__setattr__(self, "lr_milestones", tuple(self.lr_milestones))
+        check_number(c, "lr_decay", self.lr_decay, 0.0, 1.0, lo_open=True)
+        check_number(c, "beta_start", self.beta_start, 0.0, 1.0)
+        check_number(c, "beta_end", self.beta_end, 0.0, 1.0)
+        check_number(c, "beta_decay", self.beta_decay, 0.0, 1.0)
+        check_number(c, "latent_coef", self.latent_coef, 0.0, 1e6)
+        check_number(c, "max_grad_norm", self.max_grad_norm, 0.0, 1e6, lo_open=True)
+        check_number(c, "fov", self.fov, 0.0, 2 * math.pi, lo_open=True)
+        check_int(c, "checkpoint_every", self.checkpoint_every, 1)
+        check_int(c, "eval_every", self.eval_every, 0)
+        check_int(c, "eval_ics", self.eval_ics, 1)
+        check_number(c, "max_minutes", self.max_minutes, 0.0, math.inf)
+        if isinstance(self.net, dict):
+            object.__setattr__(self, "net", StudentNetConfig(**self.net))
+        presets.check_device(c, self.device)
+        # the teacher is checked now, so a bad pointer fails before any training
+        if self.teacher == GAME_TEACHER:
+            tcfg = None
+            default_evader = "game"
+        else:
+            _, tcfg = load_teacher(self.teacher, f"{c}.teacher")
+            if tcfg.arch == "lookback":
+                raise ConfigError(
+                    f"{c}.teacher = {self.teacher!r} is a lookback (recurrent, latent-free) "
+                    "teacher; distil from a lookahead, reactive or the 'game' teacher"
+                )
+            if tcfg.arch == "lookahead" and tcfg.net.latent_dim != self.net.latent_dim:
+                raise ConfigError(
+                    f"{c}.net.latent_dim = {self.net.latent_dim} does not match the teacher's "
+                    f"latent_dim = {tcfg.net.latent_dim} ({self.teacher})"
+                )
+            default_evader = tcfg.evader
+        object.__setattr__(self, "evader", check_evader(c, self.evader or default_evader))
+
+    @property
+    def teacher_config(self):
+        return None if self.teacher == GAME_TEACHER else load_teacher(self.teacher)[1]
+
+    def sensing(self) -> SensingConfig | None:
+        return camera(self.fov) if self.mode == "partial" else None
+
+    def world(self, seed: int, num_envs: int | None = None) -> WorldConfig:
+        t = self.teacher_config
+        return WorldConfig(
+            num_envs=num_envs or self.num_envs,
+            future_steps=t.future_steps if t else 0,  # the game teacher reads no future
+            lag_tau=t.lag_tau if t else 0.0,
+            stagger_start=True,
+            seed=seed,
+            device=self.device,
+        )
+
+    def beta(self, it: int) -> float:
+        span = self.beta_decay * self.iterations
+        frac = 1.0 if span <= 0 else min(1.0, it / span)
+        return self.beta_start + (self.beta_end - self.beta_start) * frac
+
+    def lr_at(self, it: int) -> float:
+        passed = sum(it >= m * self.iterations for m in self.lr_milestones)
+        return self.lr * self.lr_decay**passed
+
+
+class TeacherLabels:
+    """The teacher's action (in [-1, 1]^2) and latent (or None) for the world's observation."""
+
+    def __init__(self, cfg: StudentConfig):
+        if cfg.teacher == GAME_TEACHER:
+            self.pursuer = GamePursuer(progress=False, **cfg.teacher_params)
+        else:
+            policy, _ = load_teacher(cfg.teacher)
+            self.pursuer = TeacherPursuer(policy.to(cfg.device))
+        self.has_latent = isinstance(self.pursuer, TeacherPursuer) and (
+            self.pursuer.policy.encoder is not None
+        )
+
+    def bind(self, world: WorldConfig) -> None:
+        self.pursuer.bind(world)
+        self.scale = ActionScale(world.pursuer, device=world.device)
+
+    def __call__(self, obs) -> tuple[Tensor, Tensor | None]:
+        if isinstance(self.pursuer, TeacherPursuer):
+            a = self.pursuer.act_normalised(obs)
+            return a, self.pursuer.latent
+        with torch.no_grad():
+            u = self.pursuer.act(obs)
+        return self.scale.to_action(u.float()), None
+
+
+class DaggerRollout:
+    """The world of one segment and the rollout state carried across its chunks: the LSTM
+    state, the previous action and the episode-start flags of every environment. Built from
+    the segment's world (its seed also seeds the beta draws)."""
+
+    def __init__(self, student: Student, labels: TeacherLabels, world: WorldConfig, evader,
+                 sensing: SensingConfig | None, evader_params: dict | None = None,
+                 update_norm: bool = True):  # fmt: skip
+        dev = torch.device(world.device)
+        n = world.num_envs
+        self.student, self.labels, self.update_norm = student, labels, update_norm
+        self.env = PursuitEvasionEnv(world, evader, sensing=sensing, **(evader_params or {}))
+        labels.bind(world)
+        self.scale = ActionScale(world.pursuer, device=dev)
+        self.obs = self.env.reset()
+        self.gen = torch.Generator(device=dev).manual_seed(world.seed)
+        self.hidden = student.init_hidden(n, dev)
+        self.prev = torch.zeros(n, 2, device=dev)
+        self.starts = torch.ones(n, dtype=torch.bool, device=dev)
+        self.stats = loop.EpisodeStats(n, dev)
+
+    @torch.no_grad()
+    def chunk(self, steps: int, beta: float = 0.0) -> dict:
+        """Roll `steps` steps (the executed action is the teacher's with probability beta, else
+        the student's) -> the chunk's inputs, episode starts, teacher labels (T, N, ...), the
+        LSTM state it began with (h0); self.stats counts its episodes."""
+        student, labels, env, mode = self.student, self.labels, self.env, self.student.mode
+        obs, hidden, prev, starts = self.obs, self.hidden, self.prev, self.starts
+        n = prev.shape[0]
+        h0 = tuple(h.clone() for h in hidden)
+        inputs, start_flags, a_teacher, z_teacher = [], [], [], []
+        self.stats.begin()
+        for _ in range(steps):
+            inp = torch.cat((student_obs(mode, obs), prev), -1)
+            if self.update_norm:
+                student.norm.update(inp)
+            _, a_s, hidden = student.step(inp, hidden, starts)
+            a_t, z_t = labels(obs)
+            inputs.append(inp)
+            start_flags.append(starts)
+            a_teacher.append(a_t.clone())
+            z_teacher.append(None if z_t is None else z_t.clone())
+            a = a_s.clamp(-1.0, 1.0)
+            if beta > 0:
+                pick = torch.rand(n, generator=self.gen, device=prev.device) < beta
+                a = torch.where(pick.unsqueeze(-1), a_t, a)
+            obs, _, done, info = env.step(self.scale.to_command(a).to(env.dtype))
+            done = done.clone()
+            self.stats.step(done, info["captured"])
+            if done.any():
+                labels.pursuer.reset(done)
+            prev = a * (~done).unsqueeze(-1)
+            starts = done
+        self.obs, self.hidden, self.prev, self.starts = obs, hidden, prev, starts
+        return {
+            "inputs": torch.stack(inputs),
+            "starts": torch.stack(start_flags),
+            "h0": h0,
+            "a_teacher": torch.stack(a_teacher),
+            "z_teacher": None if z_teacher[0] is None else torch.stack(z_teacher),
+        }
+
+
+def dagger_losses(student: Student, chunk: dict) -> tuple[Tensor, Tensor]:
+    """One truncated-BPTT replay of the chunk from its h0 -> (action MSE, latent MSE); the
+    latent loss is 0 for teachers without a latent."""
+    z_hat, a_hat = student.sequence(chunk["inputs"], chunk["h0"], chunk["starts"])
+    action_loss = (a_hat - chunk["a_teacher"]).square().mean()
+    latent_loss = torch.zeros(())
+    if chunk["z_teacher"] is not None:
+        latent_loss = (z_hat - chunk["z_teacher"]).square().mean()
+    return action_loss, latent_loss
+
+
+def load_student(path, field: str = "student") -> tuple[Student, StudentConfig]:
+    """The network and its training config (which checks that its teacher still loads); for
+    acting alone, agents.make("student", checkpoint=...) reads neither."""
+    ck = checkpoints.load(path, "student", field)
+    cfg = StudentConfig.from_dict(ck["config"])
+    return student_net(ck, f"{field} = {str(path)!r}"), cfg
+
+
+def evaluate_student(student: Student, cfg: StudentConfig, n_ics: int, evader: str | None = None):
+    """(capture rate, mean time-to-capture) on the fixed ICs (seed 0) in the student's mode."""
+    ev = evaders_pkg.make(evader or cfg.evader, **cfg.evader_params)
+    pursuer = StudentPursuer(student, cfg.sensing())
+    world = cfg.world(0, n_ics)
+    return capture_stats(loop.fixed_ic_episodes(pursuer, ev, world, cfg.sensing(), student))
+
+
+class DaggerRun(loop.Training):
+    """DAgger of a student (learning.training.loop): a chunk of rollout, one truncated-BPTT
+    step on its losses. Finetuning (learning.training.finetune) runs on it too."""
+
+    kind = "student"
+    metrics = ("capture_rate", "eval_capture_rate", "action_loss", "latent_loss", "lr")
+
+    def __init__(self, cfg, student: Student, scfg: StudentConfig, params, lr: float):
+        """cfg: the run's config; scfg: the student's (its world, sensing and evader);
+        params: the parameters trained."""
+        super().__init__(cfg)
+        self.student, self.scfg, self.params = student, scfg, list(params)
+        self.opt = torch.optim.Adam(self.params, lr=lr)
+        self.samples = cfg.num_envs * cfg.chunk_steps
+        self.labels = None
+
+    def state(self) -> dict:
+        return {"model": self.student.state_dict(), "optimizer": self.opt.state_dict()}
+
+    def load_state(self, ck: dict) -> None:
+        self.student.load_state_dict(ck["model"])
+        self.opt.load_state_dict(ck["optimizer"])
+
+    def segment(self, seed: int, update_norm: bool = True) -> None:
+        if self.labels is None:  # built once a run trains (a final checkpoint needs none)
+            self.labels = TeacherLabels(self.scfg)
+        scfg = self.scfg
+        world = scfg.world(seed, self.cfg.num_envs)
+        self.roll = DaggerRollout(self.student, self.labels, world, self.cfg.evader,
+                                  scfg.sensing(), self.cfg.evader_params, update_norm)  # fmt: skip
+
+    def step(self, loss: Tensor, max_grad_norm: float) -> None:
+        self.opt.zero_grad(set_to_none=True)
+        loss.backward()
+        torch.nn.utils.clip_grad_norm_(self.params, max_grad_norm)
+        self.opt.step()
+
+    def iteration(self, it: int) -> dict:
+        cfg = self.cfg
+        for g in self.opt.param_groups:
+            g["lr"] = cfg.lr_at(it)
+        beta = cfg.beta(it)
+        chunk = self.roll.chunk(cfg.chunk_steps, beta)
+        action_loss, latent_loss = dagger_losses(self.student, chunk)
+        loss = action_loss
+        if self.labels.has_latent:
+            loss = loss + cfg.latent_coef * latent_loss
+        self.step(loss, cfg.max_grad_norm)
+        self.loss = loss.item()
+        return {
+            **self.roll.stats.row(),
+            "action_loss": action_loss.item(),
+            "latent_loss": latent_loss.item(),
+            "lr": cfg.lr_at(it),
+            "beta": beta,
+        }
+
+    def evaluate(self) -> dict:
+        cap, ttc = evaluate_student(self.student, self.scfg, self.cfg.eval_ics)
+        return {"eval_capture_rate": cap, "eval_mean_ttc": ttc}
+
+    def postfix(self, row: dict) -> dict:
+        return {**super().postfix(row), "loss": f"{self.loss:.4f}"}
+
+    def result(self, complete: bool) -> dict:
+        return {"student": self.student.eval() if complete else self.student}
+
+
+def train(
+    cfg: StudentConfig,
+    out: str | Path,
+    *,
+    progress: bool = True,
+    resume: bool = True,
+    stop_after: int | None = None,
+) -> dict:
+    """Train (or resume) and return {'student', 'history', 'checkpoint'}."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(cfg.seed)
+        student = Student(cfg.mode, cfg.net).to(torch.device(cfg.device))
+    algo = DaggerRun(cfg, student, cfg, student.parameters(), cfg.lr)
+    algo.label = algo.desc = f"student {cfg.mode} vs {cfg.evader}"
+    return loop.run(algo, out, progress=progress, resume=resume, stop_after=stop_after)
+
+
+def main(argv=None) -> int:
+    ap = OneLineParser(prog="python -m learning.student", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--preset", default="quick")
+    ap.add_argument("--teacher", required=True, help="teacher checkpoint.pt, or 'game'")
+    ap.add_argument("--mode", default="partial")
+    ap.add_argument("--evader", default="")
+    add_run_arguments(ap)
+    ap.add_argument("--beta-start", type=float)
+    ap.add_argument("--beta-end", type=float)
+    ap.add_argument("--beta-decay", type=float)
+    args = ap.parse_args(argv)
+    over = dict(
+        teacher=args.teacher, mode=args.mode, evader=args.evader, seed=args.seed, device=args.device
+    )
+    over.update(overrides(args, RUN_OVERRIDES + ("beta_start", "beta_end", "beta_decay")))
+    return run_training(ap, args, lambda: StudentConfig.from_preset(args.preset, **over), train)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

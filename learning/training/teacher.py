@@ -1,0 +1,242 @@
+"""The fully observable teacher: PPO over the batched world (CleanRL-style loop, rsl_rl parts).
+
+    python -m learning.teacher --preset quick --evader random --arch lookahead --seed 0 \
+        --out runs/teacher-random [--device cuda] [--iterations N] [--max-minutes M]
+
+Writes <out>/checkpoint.pt (weights + full config), curves.csv and curves.png. Re-running the
+same command resumes from the last checkpoint (segments and resume: learning.training.loop).
+The trained teacher plays as `agents.make("teacher", checkpoint=...)`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import torch
+
+import evaders as evaders_pkg
+from evaders.base import Evader
+from evaders.checks import ConfigError, check_choice, check_int, check_number
+from evaders.registry import check_evader
+from learning import checkpoints
+from learning.agents.learned import TeacherPursuer, teacher_policy
+from learning.agents.networks import ARCHS, ActorCritic, NetConfig
+from learning.cli import OneLineParser, add_run_arguments, overrides, run_training
+from learning.training import loop, presets
+from learning.training.ppo import PPO, PPOConfig, gaussian_log_prob
+from learning.training.storage import RolloutStorage
+from learning.world.env import PursuitEvasionEnv, WorldConfig
+from learning.world.episodes import capture_stats
+from learning.world.features import ActionScale, TeacherObs
+from learning.world.sensing import SensingConfig
+
+
+@dataclass(frozen=True)
+class TeacherConfig(presets.PresetConfig):
+    PRESETS = presets.TEACHER
+    NESTED = ("net", "ppo")
+
+    evader: str = "random"
+    arch: str = "lookahead"
+    seed: int = 0
+    num_envs: int = 1024
+    iterations: int = 250
+    checkpoint_every: int = 25  # iterations per segment (learning.training.loop)
+    eval_every: int = 10  # iterations between greedy evaluations on fixed ICs; 0: off
+    eval_ics: int = 500
+    max_minutes: float = 0.0  # stop after this much wall-clock; 0: no limit
+    future_steps: int = 8
+    lag_tau: float = 0.0
+    reward_scale: float = 1.0  # the learner sees reward * reward_scale (curves: unscaled)
+    device: str = "cpu"
+    evader_params: dict = field(default_factory=dict)
+    net: NetConfig = field(default_factory=NetConfig)
+    ppo: PPOConfig = field(default_factory=PPOConfig)
+
+    def __post_init__(self) -> None:
+        c = "TeacherConfig"
+        check_evader(c, self.evader)
+        check_choice(c, "arch", self.arch, ARCHS)
+        check_int(c, "seed", self.seed, 0)
+        check_int(c, "num_envs", self.num_envs, 1)
+        check_int(c, "iterations", self.iterations, 1)
+        check_int(c, "checkpoint_every", self.checkpoint_every, 1)
+        check_int(c, "eval_every", self.eval_every, 0)
+        check_int(c, "eval_ics", self.eval_ics, 1)
+        check_number(c, "max_minutes", self.max_minutes, 0.0, math.inf)
+        check_int(c, "future_steps", self.future_steps, 1, 1000)
+        check_number(c, "reward_scale", self.reward_scale, 0.0, 1e6, lo_open=True)
+        if isinstance(self.net, dict):
+            object.__setattr__(self, "net", NetConfig(**self.net))
+        if isinstance(self.ppo, dict):
+            object.__setattr__(self, "ppo", PPOConfig(**self.ppo))
+        if self.ppo.minibatches > (
+            self.num_envs if self.arch == "lookback" else self.num_envs * self.ppo.steps_per_env
+        ):
+            raise ConfigError(
+                f"{c}.ppo.minibatches = {self.ppo.minibatches} exceeds the rollout's "
+                f"{'environments' if self.arch == 'lookback' else 'samples'}"
+            )
+        presets.check_device(c, self.device)
+
+    def world(self, seed: int, num_envs: int | None = None) -> WorldConfig:
+        return WorldConfig(
+            num_envs=num_envs or self.num_envs,
+            future_steps=self.future_steps,
+            lag_tau=self.lag_tau,
+            stagger_start=True,
+            seed=seed,
+            device=self.device,
+        )
+
+
+def load_teacher(path, field: str = "teacher") -> tuple[ActorCritic, TeacherConfig]:
+    """The network and its training config (validated: its evader must be known here)."""
+    ck = checkpoints.load(path, "teacher", field)
+    try:
+        cfg = TeacherConfig.from_dict(ck["config"])
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"{field} = {str(path)!r}: its config does not load ({e})") from None
+    return teacher_policy(ck, f"{field} = {str(path)!r}"), cfg
+
+
+def greedy_episodes(policy: ActorCritic, cfg: TeacherConfig, n_ics: int, evader: str | Evader = ""):
+    """The greedy policy on the fixed evaluation ICs (seed 0), true state. evader: a registry
+    name (default: cfg.evader; made with cfg.evader_params) or an Evader instance."""
+    if isinstance(evader, Evader):
+        ev = evader
+    else:
+        ev = evaders_pkg.make(evader or cfg.evader, **cfg.evader_params)
+    return loop.fixed_ic_episodes(TeacherPursuer(policy), ev, cfg.world(0, n_ics), None, policy)
+
+
+def greedy_eval(policy: ActorCritic, cfg: TeacherConfig, n_ics: int, evader: str = ""):
+    """(capture rate, mean time-to-capture over the captured) of greedy_episodes."""
+    return capture_stats(greedy_episodes(policy, cfg, n_ics, evader))
+
+
+class PPORun(loop.Training):
+    """PPO of a pursuer's actor-critic on the world (the teacher's, and direct PPO's).
+    build: actor(obs, prev_action) and critic(obs, prev_action) inputs from the Observation;
+    sensing: the world's camera and filter (None: true state only); evaluate: f(policy) ->
+    the numbers added to a row at each evaluation."""
+
+    metrics = ("reward", "capture_rate", "eval_capture_rate", "value_loss", "surrogate_loss", "lr")
+
+    def __init__(self, cfg, policy: ActorCritic, build, *, kind: str, evaluate,
+                 sensing: SensingConfig | None = None):  # fmt: skip
+        super().__init__(cfg)
+        self.kind, self.label = kind, f"{cfg.arch} vs {cfg.evader}"
+        self.desc = f"{kind} {self.label}"
+        self.policy, self.build, self.sensing, self._evaluate = policy, build, sensing, evaluate
+        self.algo = PPO(policy, cfg.ppo)
+        self.dev = torch.device(cfg.device)
+        n, T = cfg.num_envs, cfg.ppo.steps_per_env
+        self.samples = n * T
+        self.storage = RolloutStorage(T, n, policy.actor_dim, policy.critic_dim).to(self.dev)
+        self.scale = ActionScale(cfg.world(0).pursuer, device=self.dev)
+
+    def state(self) -> dict:
+        return self.algo.state()
+
+    def load_state(self, ck: dict) -> None:
+        self.algo.load_state(ck)
+
+    def segment(self, seed: int) -> None:
+        cfg, n, dev = self.cfg, self.cfg.num_envs, self.dev
+        self.env = PursuitEvasionEnv(
+            cfg.world(seed), cfg.evader, sensing=self.sensing, **cfg.evader_params
+        )
+        self.obs = self.env.reset()
+        self.gen = torch.Generator(device=dev).manual_seed(seed)
+        self.cpu_gen = torch.Generator().manual_seed(seed + 1)
+        self.hidden = self.policy.init_hidden(n, dev)
+        self.prev = torch.zeros(n, 2, device=dev)
+        self.starts = torch.ones(n, dtype=torch.bool, device=dev)
+        self.stats = loop.EpisodeStats(n, dev, returns=True)
+
+    def iteration(self, it: int) -> dict:
+        policy, build, storage, env, stats = (
+            self.policy, self.build, self.storage, self.env, self.stats
+        )  # fmt: skip
+        obs, hidden, prev, starts = self.obs, self.hidden, self.prev, self.starts
+        storage.clear()
+        storage.hidden0 = None if hidden is None else tuple(h.clone() for h in hidden)
+        storage.log_std = policy.log_std.detach().clone()
+        stats.begin()
+        with torch.no_grad():
+            for _ in range(storage.steps):
+                ao, co = build.actor(obs, prev).float(), build.critic(obs, prev).float()
+                policy.update_normalizers(ao, co)
+                mu, hidden = policy.actor_mean(ao, hidden, starts)
+                value = policy.value(co)
+                noise = torch.randn(mu.shape, generator=self.gen, device=self.dev)
+                a = mu + policy.std * noise
+                logp = gaussian_log_prob(a, mu, policy.log_std.expand_as(mu))
+                obs, reward, done, info = env.step(self.scale.to_command(a).to(env.dtype))
+                done = done.clone()
+                r = reward.float()
+                storage.add(ao, co, starts, a, mu, logp, value, r * self.cfg.reward_scale, done)
+                stats.step(done, info["captured"], r)
+                prev = a.clamp(-1.0, 1.0) * (~done).unsqueeze(-1)
+                starts = done
+            last_value = policy.value(build.critic(obs, prev).float())
+        self.obs, self.hidden, self.prev, self.starts = obs, hidden, prev, starts
+        storage.compute_returns(last_value, self.cfg.ppo.gamma, self.cfg.ppo.lam)
+        update = self.algo.update(storage, self.cpu_gen)
+        return {**stats.row(), **update}
+
+    def evaluate(self) -> dict:
+        return self._evaluate(self.policy)
+
+    def postfix(self, row: dict) -> dict:
+        return {**super().postfix(row), "reward": f"{row['reward']:.1f}"}
+
+    def result(self, complete: bool) -> dict:
+        return {"policy": self.policy.eval() if complete else self.policy}
+
+
+def train(
+    cfg: TeacherConfig,
+    out: str | Path,
+    *,
+    progress: bool = True,
+    resume: bool = True,
+    stop_after: int | None = None,
+    probe=None,
+) -> dict:
+    """Train (or resume) and return {'policy', 'history', 'checkpoint'} (learning.training.loop).
+
+    probe: f(policy) -> dict of numbers added to the row at each evaluation (default: greedy
+    capture rate and mean time-to-capture on the fixed ICs)."""
+    with torch.random.fork_rng(devices=[]):  # the initial weights come from the seed alone
+        torch.manual_seed(cfg.seed)
+        policy = ActorCritic(cfg.arch, cfg.future_steps, cfg.net).to(torch.device(cfg.device))
+
+    def evaluate(policy):
+        if probe is not None:
+            return probe(policy)
+        cap, ttc = greedy_eval(policy, cfg, cfg.eval_ics)
+        return {"eval_capture_rate": cap, "eval_mean_ttc": ttc}
+
+    build = TeacherObs(cfg.arch, cfg.world(0).horizon_s)
+    algo = PPORun(cfg, policy, build, kind="teacher", evaluate=evaluate)
+    return loop.run(algo, out, progress=progress, resume=resume, stop_after=stop_after)
+
+
+def main(argv=None) -> int:
+    ap = OneLineParser(prog="python -m learning.teacher", description=__doc__.split("\n\n")[0])
+    ap.add_argument("--preset", default="quick")
+    ap.add_argument("--evader", default="random")
+    ap.add_argument("--arch", default="lookahead")
+    add_run_arguments(ap)
+    args = ap.parse_args(argv)
+    over = dict(evader=args.evader, arch=args.arch, seed=args.seed, device=args.device)
+    over.update(overrides(args))
+    return run_training(ap, args, lambda: TeacherConfig.from_preset(args.preset, **over), train)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
