@@ -1,8 +1,7 @@
 """hjreach: a JAX level-set solver of Hamilton-Jacobi-Isaacs games."""
 
-__version__ = "0.1.0"
-
 from hjreach import systems  # noqa: E402,F401  (registers the worked games)
+from hjreach._version import __version__  # noqa: F401
 from hjreach.dynamics import ControlAffineGame, register_system  # noqa: E402
 from hjreach.grid import Grid  # noqa: E402
 from hjreach.sets import Ball, Box  # noqa: E402

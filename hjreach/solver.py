@@ -22,6 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 import xarray as xr
 
+from hjreach._version import __version__
 from hjreach.dynamics import (
     ControlAffineGame,
     global_partial_bounds,
@@ -303,9 +304,7 @@ def to_dataset(game, grid, target, times, settings, values, steps, elapsed) -> x
 
 
 def _versions() -> dict:
-    import hjreach
-
-    return {"hjreach": hjreach.__version__, "jax": jax.__version__, "numpy": np.__version__}
+    return {"hjreach": __version__, "jax": jax.__version__, "numpy": np.__version__}
 
 
 def time_to_reach(solution: xr.Dataset) -> xr.DataArray:
