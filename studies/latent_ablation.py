@@ -2,7 +2,7 @@
 evader, on true state, over several seeds.
 
     python -m studies.latent_ablation [--seeds 0,1,2] [--iterations 200] [--num-envs 512]
-        [--student-iterations 300] [--out results/latent_ablation]
+        [--student-iterations 300] [--out results/latent_ablation] [--jobs 2] [--cache DIR]
 
 - reactive: PPO on the present x_rel; lookback: recurrent PPO on the history of x_rel and past
   actions; lookahead (the paper's): the DAgger student in "full" mode (history LSTM supervised
@@ -11,12 +11,13 @@ evader, on true state, over several seeds.
 - Writes curves.png (all runs, against env steps and wall-clock), curves_<run>.csv,
   heatmaps.png (seed 0, time-to-capture over the 500 ICs), trajectories.png, eval.nc and
   claims.md (C1, C2 as the paper states them and as measured, mean and 95 % t-interval over
-  seeds, and whether each holds). Runs (checkpoints) go to cache/studies/latent_ablation/.
+  seeds, and whether each holds), command.txt.
+- Its trainings and evaluation are stages of the studies' pipeline (studies.pipeline): cached
+  under --cache with the other studies' stages, resumed when interrupted, run --jobs at once.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -27,22 +28,23 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-import torch  # noqa: E402
+import xarray as xr  # noqa: E402
 
 from evaders.checks import ConfigError  # noqa: E402
-from learning.agents.learned import (
-    StudentPursuer,  # noqa: E402
-    TeacherPursuer,  # noqa: E402
-)
-from learning.eval.evaluate import evaluate, summary, write_netcdf  # noqa: E402
+from learning import checkpoints  # noqa: E402
+from learning.cli import OneLineParser  # noqa: E402
+from learning.eval.evaluate import summary, write_netcdf  # noqa: E402
 from learning.eval.replay import draw_snapshot, episode  # noqa: E402
 from learning.training import curves  # noqa: E402
 from learning.training.student import StudentConfig  # noqa: E402
-from learning.training.student import train as train_student  # noqa: E402
 from learning.training.teacher import TeacherConfig  # noqa: E402
-from learning.training.teacher import train as train_teacher  # noqa: E402
+from studies import pipeline  # noqa: E402
+from studies.cli import write_command  # noqa: E402
+from studies.pipeline import Stage  # noqa: E402
 from studies.plots import capture_heatmaps  # noqa: E402
+from studies.stages import EVAL_FILE  # noqa: E402
 
+PROG = "python -m studies.latent_ablation"
 EVADER = "dubins"
 T_975 = {1: 12.71, 2: 4.30, 3: 3.18, 4: 2.78, 5: 2.57, 6: 2.45, 7: 2.36, 8: 2.31, 9: 2.26}
 
@@ -82,53 +84,33 @@ def final_reward(rows, k: int = 10) -> float:
     return float(np.mean(xs)) if xs else math.nan
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m studies.latent_ablation")
-    ap.add_argument("--seeds", default="0,1,2")
-    ap.add_argument("--preset", default="quick")
-    ap.add_argument("--iterations", type=int, default=200)
-    ap.add_argument("--num-envs", type=int, default=512)
-    ap.add_argument("--student-iterations", type=int, default=300)
-    ap.add_argument("--eval-every", type=int, default=10)
-    ap.add_argument("--probe-ics", type=int, default=200)
-    ap.add_argument("--ics", type=int, default=500)
-    ap.add_argument("--capture-level", type=float, default=0.95)
-    ap.add_argument("--out", type=Path, default=Path("results/latent_ablation"))
-    ap.add_argument("--runs", type=Path, default=Path("cache/studies/latent_ablation"))
-    args = ap.parse_args(argv)
-    try:
-        seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
-        if not seeds or min(seeds) < 0:
-            raise ConfigError(f"--seeds {args.seeds!r} must list seeds >= 0")
-        common = dict(
-            evader=EVADER,
-            iterations=args.iterations,
-            num_envs=args.num_envs,
-            eval_every=args.eval_every,
-            eval_ics=args.probe_ics,
-        )
-        TeacherConfig.from_preset(args.preset, **common)
-    except (ConfigError, TypeError, ValueError) as e:
-        sys.stderr.write(f"python -m studies.latent_ablation: error: {e}\n")
-        return 2
-    torch.set_num_threads(1)
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
-    histories: dict[str, dict[int, list]] = {}
-    pursuers = []
+ARCHS = ("reactive", "lookback", "lookahead")
+S = "studies.stages:"
+
+
+def stages(args, seeds: list[int]) -> tuple[list[Stage], dict, str]:
+    """The ablation on the studies' pipeline: a PPO teacher per architecture and seed, a
+    full-mode student of each lookahead teacher, and one evaluation of all of them. Returns
+    (stages, {(label, seed): training stage}, the evaluation stage)."""
+    common = dict(
+        evader=EVADER,
+        iterations=args.iterations,
+        num_envs=args.num_envs,
+        eval_every=args.eval_every,
+        eval_ics=args.probe_ics,
+    )
+    out, runs, specs, needs = [], {}, [], {}
     for seed in seeds:
-        for arch in ("reactive", "lookback", "lookahead"):
-            cfg = TeacherConfig.from_preset(args.preset, arch=arch, seed=seed, **common)
-            res = train_teacher(cfg, args.runs / f"{arch}-s{seed}")
+        for arch in ARCHS:
+            values = TeacherConfig.preset_values(args.preset, arch=arch, seed=seed, **common)
+            name = f"teacher/{EVADER}-{arch}/s{seed}"
+            out.append(Stage(name, S + "teacher", {"values": values}))
             label = arch if arch != "lookahead" else "lookahead-teacher"
-            histories.setdefault(label, {})[seed] = res["history"]
-            curves.write_csv(res["history"], out / f"curves_{label}_s{seed}.csv")
-            policy = res["policy"]
-            pursuers.append((f"{label}-s{seed}", lambda p=policy: TeacherPursuer(p)))
-        scfg = StudentConfig.from_preset(
+            runs[label, seed] = name
+        values = StudentConfig.preset_values(
             args.preset,
-            teacher=str(args.runs / f"lookahead-s{seed}" / "checkpoint.pt"),
             mode="full",
+            evader=EVADER,
             seed=seed,
             num_envs=args.num_envs,
             iterations=args.student_iterations,
@@ -136,26 +118,71 @@ def main(argv=None) -> int:
             eval_every=max(1, args.student_iterations // 10),
             eval_ics=args.probe_ics,
         )
-        sres = train_student(scfg, args.runs / f"student-full-s{seed}")
-        # the lookahead curve: the teacher's PPO, then the student's DAgger after it
-        t_hist = histories["lookahead-teacher"][seed]
-        t_end, s_end = t_hist[-1]["wall_s"], t_hist[-1]["env_steps"]
-        shifted = [
-            {
-                **r,
-                "wall_s": r["wall_s"] + t_end,
-                "env_steps": r["env_steps"] + s_end,
-                "capture_rate": r["capture_rate"],
-            }
-            for r in sres["history"]
-        ]
-        histories.setdefault("lookahead", {})[seed] = shifted
-        curves.write_csv(sres["history"], out / f"curves_lookahead-student_s{seed}.csv")
-        student = sres["student"]
-        pursuers.append((f"lookahead-s{seed}", lambda s=student: StudentPursuer(s)))
+        name = f"student/full-{EVADER}-lookahead/s{seed}"
+        teacher = runs["lookahead-teacher", seed]
+        out.append(Stage(name, S + "student", {"values": values}, {"teacher": teacher}))
+        runs["lookahead", seed] = name
+        for label in ("reactive", "lookback", "lookahead-teacher", "lookahead"):
+            key = f"{label}-s{seed}"
+            kind = "student" if label == "lookahead" else "teacher"
+            specs.append({"kind": kind, "label": key, "input": key})
+            needs[key] = runs[label, seed]
+    ev = {"pursuers": specs, "evaders": [EVADER], "ics": args.ics, "sensing": False,
+          "trajectories": True}  # fmt: skip
+    out.append(Stage(f"eval/latent-ablation-{EVADER}", S + "evaluate", ev, needs))
+    return out, runs, out[-1].name
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ap = OneLineParser(prog=PROG, description=__doc__.split("\n\n")[0])
+    ap.add_argument("--seeds", default="0,1,2")
+    ap.add_argument("--preset", default="quick", help="the learning preset of the networks")
+    ap.add_argument("--iterations", type=int, default=200)
+    ap.add_argument("--num-envs", type=int, default=512)
+    ap.add_argument("--student-iterations", type=int, default=300)
+    ap.add_argument("--eval-every", type=int, default=10)
+    ap.add_argument("--probe-ics", type=int, default=200)
+    ap.add_argument("--ics", type=int, default=500)
+    ap.add_argument("--capture-level", type=float, default=0.95)
+    ap.add_argument("--jobs", type=int, default=2, help="local worker processes")
+    ap.add_argument("--scheduler", help="address of a Dask distributed scheduler")
+    ap.add_argument("--out", type=Path, default=Path("results/latent_ablation"))
+    ap.add_argument("--cache", type=Path, default=Path("cache/studies"))
+    args = ap.parse_args(argv)
+    try:
+        seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+        if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+            raise ConfigError(f"--seeds {args.seeds!r} must list distinct seeds >= 0")
+        if args.jobs < 1:
+            raise ConfigError(f"--jobs {args.jobs} must be >= 1")
+        plan, runs, eval_stage = stages(args, seeds)
+        for stage in plan:  # every config is checked before anything trains
+            if stage.run.endswith(":teacher"):
+                TeacherConfig(**stage.config["values"])
+        records = pipeline.run(plan, args.cache, jobs=args.jobs, scheduler=args.scheduler)
+    except (ConfigError, TypeError, ValueError, pipeline.PipelineError) as e:
+        sys.stderr.write(f"{PROG}: error: {e}\n")
+        return 2
+    out = args.out
+    out.mkdir(parents=True, exist_ok=True)
+    histories: dict[str, dict[int, list]] = {}
+    for (label, seed), name in runs.items():
+        folder = Path(records[name]["folder"])
+        history = checkpoints.load(folder / "checkpoint.pt")["history"]
+        file = "lookahead-student" if label == "lookahead" else label
+        curves.write_csv(history, out / f"curves_{file}_s{seed}.csv")
+        if label == "lookahead":  # the lookahead curve: the teacher's PPO, then the DAgger
+            t_hist = histories["lookahead-teacher"][seed]
+            t_end, s_end = t_hist[-1]["wall_s"], t_hist[-1]["env_steps"]
+            history = [
+                {**r, "wall_s": r["wall_s"] + t_end, "env_steps": r["env_steps"] + s_end}
+                for r in history
+            ]
+        histories.setdefault(label, {})[seed] = history
+    ds = xr.load_dataset(Path(records[eval_stage]["folder"]) / EVAL_FILE, engine="h5netcdf")
 
     # ---------------------------------------------------------------- evaluation
-    ds = evaluate(pursuers, [EVADER], args.ics, 0, sensing=None, trajectories=True)
     write_netcdf(
         ds.drop_vars(
             [
@@ -290,6 +317,7 @@ def main(argv=None) -> int:
         + "\n"
     )
     print(text)
+    write_command(out, PROG, argv)
     return 0
 
 

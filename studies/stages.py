@@ -94,14 +94,17 @@ def pursuer_factory(spec: dict, config: dict, inputs: dict):
 
 def evaluate(config: dict, out: Path, inputs: dict) -> dict:
     """Pursuers x evaders on the fixed ICs, with the SPEC camera and filter (pursuers on true
-    state ignore it); writes eval.nc."""
+    state ignore it; learned ones bring their own), or none if config["sensing"] is false;
+    config["trajectories"]: keep every episode's states too. Writes eval.nc."""
+    from learning.eval.evaluate import DEFAULT_SENSING, write_netcdf
     from learning.eval.evaluate import evaluate as run_eval
-    from learning.eval.evaluate import write_netcdf
 
     ps = [pursuer_factory(p, config, inputs) for p in config["pursuers"]]
     params = {e: _evader_params(e, config, inputs) for e in config["evaders"]}
     world = _world(any(p["kind"] == "teacher" for p in config["pursuers"]))
-    ds = run_eval(ps, config["evaders"], config["ics"], 0, world=world, params=params)
+    sensing = DEFAULT_SENSING if config.get("sensing", True) else None
+    ds = run_eval(ps, config["evaders"], config["ics"], 0, world=world, params=params,
+                  sensing=sensing, trajectories=config.get("trajectories", False))  # fmt: skip
     write_netcdf(ds, out / EVAL_FILE)
     rates = ds.captured.mean("ic")
     return {
