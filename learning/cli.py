@@ -40,6 +40,20 @@ def last_row(history: list[dict]) -> list[str]:
     return [json.dumps({k: v for k, v in last.items() if isinstance(v, int | float)})]
 
 
+def training_main(argv, prog: str, doc: str, config, train, options=(), report=last_row) -> int:
+    """A training CLI: --preset, the run arguments and `options` ((flag, argparse keywords)
+    pairs); every option given (not None) overrides the config field of its name."""
+    ap = OneLineParser(prog=prog, description=doc.split("\n\n")[0])
+    ap.add_argument("--preset", default="quick")
+    for flag, kw in options:
+        ap.add_argument(flag, **kw)
+    add_run_arguments(ap)
+    args = ap.parse_args(argv)
+    names = tuple(flag.lstrip("-").replace("-", "_") for flag, _ in options)
+    over = dict(seed=args.seed, device=args.device, **overrides(args, RUN_OVERRIDES + names))
+    return run_training(ap, args, lambda: config.from_preset(args.preset, **over), train, report)
+
+
 def run_training(ap, args, make_config, train, report=last_row) -> int:
     """The tail of every training CLI: build the config (a bad value is one line on stderr and
     exit 2), set the torch threads, train (resuming from the last checkpoint), then print

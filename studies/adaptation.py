@@ -15,7 +15,6 @@ summary.md (C5) and command.txt to --out.
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 import matplotlib
@@ -24,16 +23,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from evaders.checks import ConfigError  # noqa: E402
-from learning.cli import OneLineParser  # noqa: E402
 from learning.training import curves  # noqa: E402
-from studies import pipeline, tables  # noqa: E402
-from studies.cli import (  # noqa: E402
-    add_pipeline_arguments,
-    resolve_preset,
-    run_pipeline,
-    write_command,
-)
+from studies import tables  # noqa: E402
+from studies.cli import finish, run_study  # noqa: E402
 from studies.plan import TRAIN_EVADERS, Plan  # noqa: E402
 
 PROG = "python -m studies.adaptation"
@@ -184,29 +176,26 @@ def claims(runs: dict[str, dict[int, list[dict]]]) -> list[str]:
     ]
 
 
+def build(plan: Plan) -> dict[str, dict[int, str]]:
+    seeds = plan.p["seeds"]
+    return {ev: {s: plan.finetune(ev, s, NEW_EVADER) for s in seeds} for ev in TRAIN_EVADERS}
+
+
 def main(argv=None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    ap = OneLineParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    add_pipeline_arguments(ap, "results/adaptation")
-    args = ap.parse_args(argv)
-    try:
-        plan = Plan(resolve_preset(args))
-        names = {
-            ev: {s: plan.finetune(ev, s, NEW_EVADER) for s in plan.p["seeds"]}
-            for ev in TRAIN_EVADERS
-        }
-        records = run_pipeline(plan, args)
-    except (ConfigError, pipeline.PipelineError) as e:
-        sys.stderr.write(f"{PROG}: error: {e}\n")
-        return 2
+    got = run_study(PROG, __doc__, "results/adaptation", argv, build)
+    if isinstance(got, int):
+        return got
+    args, argv, plan, names, records = got
     out = args.out
-    out.mkdir(parents=True, exist_ok=True)
     runs = {ev: {s: history(records[n]) for s, n in by.items()} for ev, by in names.items()}
     for ev, by in runs.items():
         for s, rows in by.items():
             curves.write_csv(rows, out / f"curves_pi_{ev}_s{s}.csv")
     plot(runs, out / "curves.png")
-    text = "\n".join(
+    return finish(
+        out,
+        PROG,
+        argv,
         [
             f"# Adaptation to the {NEW_EVADER} evader",
             "",
@@ -215,12 +204,8 @@ def main(argv=None) -> int:
             "",
             *claims(runs),
             "",
-        ]
+        ],
     )
-    (out / "summary.md").write_text(text)
-    write_command(out, PROG, argv)
-    print(text)
-    return 0
 
 
 if __name__ == "__main__":

@@ -3,12 +3,14 @@ with its timing line, and the command.txt of its results folder."""
 
 from __future__ import annotations
 
+import os
 import shlex
 import sys
 import time
 from pathlib import Path
 
 from evaders.checks import ConfigError
+from learning.cli import OneLineParser
 from studies import pipeline
 from studies.plan import Plan
 from studies.presets import PIPELINE, pipeline_preset
@@ -46,6 +48,36 @@ def run_pipeline(plan: Plan, args) -> dict:
     records = pipeline.run(plan.all(), args.cache, jobs=plan.p["jobs"], scheduler=args.scheduler)
     sys.stderr.write(f"pipeline: {len(records)} stages in {time.perf_counter() - t0:.1f} s\n")
     return records
+
+
+def run_study(prog: str, doc: str, out: str, argv, build):
+    """Parse the shared options, plan the study with build(plan) -> what it needs of the plan,
+    and run the pipeline. Returns (args, argv, plan, built, records) with args.out made, or
+    the exit code 2 after one line on stderr for bad input or a failed stage."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ap = OneLineParser(prog=prog, description=doc.split("\n\n")[0])
+    add_pipeline_arguments(ap, out)
+    args = ap.parse_args(argv)
+    try:
+        plan = Plan(resolve_preset(args))
+        built = build(plan)
+        records = run_pipeline(plan, args)
+    except (ConfigError, pipeline.PipelineError) as e:
+        sys.stderr.write(f"{prog}: error: {e}\n")
+        return 2
+    args.out.mkdir(parents=True, exist_ok=True)
+    return args, argv, plan, built, records
+
+
+def finish(out: Path, prog: str, argv, lines: list[str]) -> int:
+    """Write summary.md (the lines) and command.txt, print the summary; exit code 0."""
+    text = "\n".join(lines)
+    tmp = out / f".summary.md.{os.getpid()}.tmp"
+    tmp.write_text(text)
+    os.replace(tmp, out / "summary.md")
+    write_command(out, prog, argv)
+    print(text)
+    return 0
 
 
 def write_command(out: Path, prog: str, argv) -> None:

@@ -13,17 +13,14 @@ command.txt to --out.
 
 from __future__ import annotations
 
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from evaders.checks import ConfigError
-from learning.cli import OneLineParser
 from learning.eval.evaluate import write_netcdf
 from learning.training import curves
-from studies import collect, pipeline, tables
-from studies.cli import add_pipeline_arguments, resolve_preset, run_pipeline, write_command
+from studies import collect, tables
+from studies.cli import finish, run_study
 from studies.plan import Plan, student_label
 
 PROG = "python -m studies.direct_ppo"
@@ -62,28 +59,23 @@ def claims(ds) -> list[str]:
     ]
 
 
+def build(plan: Plan) -> dict[int, list[str]]:
+    return {
+        s: [
+            plan.eval_direct_ppo(s, EVADER, EVADERS),
+            plan.eval_random_action(s, EVADERS),
+            plan.eval_student(EVADER, "partial", s),
+        ]
+        for s in plan.p["seeds"]
+    }
+
+
 def main(argv=None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    ap = OneLineParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    add_pipeline_arguments(ap, "results/direct_ppo")
-    args = ap.parse_args(argv)
-    try:
-        plan = Plan(resolve_preset(args))
-        seeds = plan.p["seeds"]
-        per_seed = {
-            s: [
-                plan.eval_direct_ppo(s, EVADER, EVADERS),
-                plan.eval_random_action(s, EVADERS),
-                plan.eval_student(EVADER, "partial", s),
-            ]
-            for s in seeds
-        }
-        records = run_pipeline(plan, args)
-    except (ConfigError, pipeline.PipelineError) as e:
-        sys.stderr.write(f"{PROG}: error: {e}\n")
-        return 2
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    got = run_study(PROG, __doc__, "results/direct_ppo", argv, build)
+    if isinstance(got, int):
+        return got
+    args, argv, plan, per_seed, records = got
+    out, seeds = args.out, plan.p["seeds"]
     ds = collect.gather(records, per_seed).sel(evader=list(EVADERS))
     write_netcdf(ds, out / "eval.nc")
     rows = tables.summarise(ds)
@@ -97,7 +89,10 @@ def main(argv=None) -> int:
     curves.plot_curves(
         histories, out / "curves.png", ("reward", "capture_rate", "eval_capture_rate")
     )
-    text = "\n".join(
+    return finish(
+        out,
+        PROG,
+        argv,
         [
             "# Direct PPO on partial observations",
             "",
@@ -108,12 +103,8 @@ def main(argv=None) -> int:
             "",
             *claims(ds),
             "",
-        ]
+        ],
     )
-    (out / "summary.md").write_text(text)
-    write_command(out, PROG, argv)
-    print(text)
-    return 0
 
 
 if __name__ == "__main__":

@@ -13,24 +13,15 @@ summary.md / summary.csv (with C3, C4) and command.txt to --out.
 
 from __future__ import annotations
 
-import sys
-
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import xarray as xr  # noqa: E402
 
-from evaders.checks import ConfigError  # noqa: E402
-from learning.cli import OneLineParser  # noqa: E402
 from learning.eval.evaluate import write_netcdf  # noqa: E402
-from studies import collect, pipeline, tables  # noqa: E402
-from studies.cli import (  # noqa: E402
-    add_pipeline_arguments,
-    resolve_preset,
-    run_pipeline,
-    write_command,
-)
+from studies import collect, tables  # noqa: E402
+from studies.cli import finish, run_study  # noqa: E402
 from studies.plan import TRAIN_EVADERS, Plan, student_label, teacher_label  # noqa: E402
 from studies.plots import capture_heatmaps  # noqa: E402
 
@@ -107,25 +98,21 @@ def claims(view: xr.Dataset) -> list[str]:
     return lines
 
 
+def build(plan: Plan) -> tuple[dict[int, list[str]], str]:
+    per_seed = {
+        s: [plan.eval_teacher(e, s) for e in TRAIN_EVADERS if e != "game"]
+        + [plan.eval_student(e, "partial", s) for e in TRAIN_EVADERS]
+        for s in plan.p["seeds"]
+    }
+    return per_seed, plan.eval_reference()
+
+
 def main(argv=None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    ap = OneLineParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    add_pipeline_arguments(ap, "results/distillation")
-    args = ap.parse_args(argv)
-    try:
-        plan = Plan(resolve_preset(args))
-        per_seed = {
-            s: [plan.eval_teacher(e, s) for e in TRAIN_EVADERS if e != "game"]
-            + [plan.eval_student(e, "partial", s) for e in TRAIN_EVADERS]
-            for s in plan.p["seeds"]
-        }
-        reference = plan.eval_reference()
-        records = run_pipeline(plan, args)
-    except (ConfigError, pipeline.PipelineError) as e:
-        sys.stderr.write(f"{PROG}: error: {e}\n")
-        return 2
+    got = run_study(PROG, __doc__, "results/distillation", argv, build)
+    if isinstance(got, int):
+        return got
+    args, argv, plan, (per_seed, reference), records = got
     out = args.out
-    out.mkdir(parents=True, exist_ok=True)
     ds = collect.gather(records, per_seed, [reference])
     view = own_evader_view(ds)
     write_netcdf(view, out / "eval.nc")
@@ -134,7 +121,10 @@ def main(argv=None) -> int:
     plt.close(fig)
     rows = tables.summarise(view)
     tables.write_csv(rows, out / "summary.csv")
-    text = "\n".join(
+    return finish(
+        out,
+        PROG,
+        argv,
         [
             "# Distillation: each teacher vs its own evader, full vs partial observation",
             "",
@@ -146,12 +136,8 @@ def main(argv=None) -> int:
             "",
             *claims(view),
             "",
-        ]
+        ],
     )
-    (out / "summary.md").write_text(text)
-    write_command(out, PROG, argv)
-    print(text)
-    return 0
 
 
 if __name__ == "__main__":

@@ -20,7 +20,6 @@ capture_matrix.png and command.txt.
 from __future__ import annotations
 
 import math
-import sys
 from pathlib import Path
 
 import matplotlib
@@ -30,11 +29,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 
-from evaders.checks import ConfigError  # noqa: E402
-from learning.cli import OneLineParser  # noqa: E402
 from learning.eval.evaluate import write_netcdf  # noqa: E402
-from studies import collect, pipeline, tables  # noqa: E402
-from studies.cli import add_pipeline_arguments, resolve_preset, run_pipeline, write_command  # noqa: E402
+from studies import collect, tables  # noqa: E402
+from studies.cli import finish, run_study  # noqa: E402
 from studies.plan import MODES, TEST_EVADERS, TRAIN_EVADERS, Plan, student_label  # noqa: E402
 from studies.plots import capture_heatmaps  # noqa: E402
 
@@ -158,19 +155,11 @@ def c6(ds: xr.Dataset) -> list[str]:
 
 
 def main(argv=None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    ap = OneLineParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    add_pipeline_arguments(ap, "results/train_vs_test_matrix")
-    args = ap.parse_args(argv)
-    try:
-        plan = Plan(resolve_preset(args))
-        per_seed, reference, oracles = build(plan)
-        records = run_pipeline(plan, args)
-    except (ConfigError, pipeline.PipelineError) as e:
-        sys.stderr.write(f"{PROG}: error: {e}\n")
-        return 2
+    got = run_study(PROG, __doc__, "results/train_vs_test_matrix", argv, build)
+    if isinstance(got, int):
+        return got
+    args, argv, plan, (per_seed, reference, oracles), records = got
     out = args.out
-    out.mkdir(parents=True, exist_ok=True)
     ds = collect.gather(records, per_seed, [reference], oracles)
     ds.attrs["preset"] = args.preset
     ds.attrs["stage_keys"] = " ".join(
@@ -186,7 +175,10 @@ def main(argv=None) -> int:
     s0 = int(ds.seed.values[0])
     fig = capture_heatmaps(ds.sel(seed=s0).sel(evader=evaders), out / "heatmaps.png", fov=1.54)
     plt.close(fig)
-    text = "\n".join(
+    return finish(
+        out,
+        PROG,
+        argv,
         [
             "# Train-vs-test matrix",
             "",
@@ -206,12 +198,8 @@ def main(argv=None) -> int:
             "",
             *c6(ds),
             "",
-        ]
+        ],
     )
-    (out / "summary.md").write_text(text)
-    write_command(out, PROG, argv)
-    print(text)
-    return 0
 
 
 if __name__ == "__main__":

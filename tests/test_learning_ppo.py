@@ -8,7 +8,8 @@ import torch
 from learning.agents.networks import ActorCritic, NetConfig
 from learning.training.ppo import gaussian_log_prob
 from learning.training.storage import RolloutStorage
-from learning.training.teacher import TeacherConfig, greedy_eval, train
+from learning.training.teacher import TeacherConfig, greedy_episodes, train
+from learning.world.episodes import capture_stats
 from learning.world.features import ActionScale
 
 
@@ -20,9 +21,9 @@ def test_ppo_beats_the_random_initial_policy_vs_the_random_evader(tmp_path):
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed)
         untrained = ActorCritic(cfg.arch, cfg.future_steps, cfg.net)
-    cap0, _ = greedy_eval(untrained, cfg, 100)
+    cap0, _ = capture_stats(greedy_episodes(untrained, cfg, 100))
     res = train(cfg, tmp_path, progress=False)
-    cap1, ttc1 = greedy_eval(res["policy"], cfg, 100)
+    cap1, ttc1 = capture_stats(greedy_episodes(res["policy"], cfg, 100))
     h = res["history"]
     assert cap1 >= cap0 + 0.3, (cap0, cap1)
     assert cap1 >= 0.8 and math.isfinite(ttc1)

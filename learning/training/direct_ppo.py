@@ -20,17 +20,15 @@ from pathlib import Path
 
 import torch
 
-import evaders as evaders_pkg
-from evaders.checks import ConfigError, check_choice, check_int, check_number
+from evaders.checks import ConfigError, check_choice, check_number
 from evaders.registry import check_evader
 from learning.agents.learned import DirectPPOPursuer
-from learning.agents.networks import DIRECT_ARCHS, ActorCritic, NetConfig, direct_actor_critic
-from learning.cli import OneLineParser, add_run_arguments, overrides, run_training
+from learning.agents.networks import DIRECT_ARCHS, NetConfig, direct_actor_critic
+from learning.cli import training_main
 from learning.training import loop, presets
 from learning.training.ppo import PPOConfig
 from learning.training.teacher import PPORun
 from learning.world.env import WorldConfig
-from learning.world.episodes import capture_stats
 from learning.world.features import PartialObs
 from learning.world.sensing import SensingConfig, camera
 
@@ -38,7 +36,7 @@ from learning.world.sensing import SensingConfig, camera
 @dataclass(frozen=True)
 class DirectPPOConfig(presets.PresetConfig):
     PRESETS = presets.DIRECT_PPO
-    NESTED = ("net", "ppo")
+    NESTED = {"net": NetConfig, "ppo": PPOConfig}
 
     evader: str = "random"
     arch: str = "feedforward"  # "feedforward" or "recurrent"
@@ -61,27 +59,16 @@ class DirectPPOConfig(presets.PresetConfig):
         c = "DirectPPOConfig"
         check_evader(c, self.evader)
         check_choice(c, "arch", self.arch, tuple(DIRECT_ARCHS))
-        check_int(c, "seed", self.seed, 0)
-        check_int(c, "num_envs", self.num_envs, 1)
-        check_int(c, "iterations", self.iterations, 1)
-        check_int(c, "checkpoint_every", self.checkpoint_every, 1)
-        check_int(c, "eval_every", self.eval_every, 0)
-        check_int(c, "eval_ics", self.eval_ics, 1)
-        check_number(c, "max_minutes", self.max_minutes, 0.0, math.inf)
+        self.check_run()
         check_number(c, "fov", self.fov, 0.0, 2 * math.pi, lo_open=True)
         check_choice(c, "kf_init", self.kf_init, ("truth", "zero"))
         check_number(c, "reward_scale", self.reward_scale, 0.0, 1e6, lo_open=True)
-        if isinstance(self.net, dict):
-            object.__setattr__(self, "net", NetConfig(**self.net))
-        if isinstance(self.ppo, dict):
-            object.__setattr__(self, "ppo", PPOConfig(**self.ppo))
         units = self.num_envs * (1 if self.arch == "recurrent" else self.ppo.steps_per_env)
         if self.ppo.minibatches > units:
             raise ConfigError(
                 f"{c}.ppo.minibatches = {self.ppo.minibatches} exceeds the rollout's "
                 f"{'environments' if self.arch == 'recurrent' else 'samples'}"
             )
-        presets.check_device(c, self.device)
 
     def world(self, seed: int, num_envs: int | None = None) -> WorldConfig:
         return WorldConfig(
@@ -96,50 +83,31 @@ class DirectPPOConfig(presets.PresetConfig):
         return camera(self.fov, self.kf_init)
 
 
-def greedy_eval(policy: ActorCritic, cfg: DirectPPOConfig, n_ics: int, evader: str = ""):
-    """(capture rate, mean time-to-capture) of the greedy policy on the fixed ICs (seed 0), with
-    the config's sensing."""
-    ev = evaders_pkg.make(evader or cfg.evader, **cfg.evader_params)
-    pursuer = DirectPPOPursuer(policy, cfg.sensing())
-    world = cfg.world(0, n_ics)
-    return capture_stats(loop.fixed_ic_episodes(pursuer, ev, world, cfg.sensing(), policy))
-
-
-def train(
-    cfg: DirectPPOConfig,
-    out: str | Path,
-    *,
-    progress: bool = True,
-    resume: bool = True,
-    stop_after: int | None = None,
-) -> dict:
+def train(cfg: DirectPPOConfig, out: str | Path, **run) -> dict:
     """Train (or resume) and return {'policy', 'history', 'checkpoint'} (learning.training.loop)."""
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed)
         policy = direct_actor_critic(cfg.arch, cfg.net).to(torch.device(cfg.device))
 
     def evaluate(policy):
-        cap, ttc = greedy_eval(policy, cfg, cfg.eval_ics)
-        return {"eval_capture_rate": cap, "eval_mean_ttc": ttc}
+        return loop.greedy_eval(DirectPPOPursuer(policy, cfg.sensing()), cfg, policy, cfg.eval_ics)
 
     build = PartialObs(policy.arch)
     algo = PPORun(cfg, policy, build, kind="direct-ppo", evaluate=evaluate, sensing=cfg.sensing())
-    return loop.run(algo, out, progress=progress, resume=resume, stop_after=stop_after)
+    return loop.run(algo, out, **run)
+
+
+#: the CLI's own options; each given one overrides the config field of its name
+OPTIONS = [
+    ("--evader", dict(default="random")),
+    ("--arch", dict(default="feedforward")),
+    ("--kf-init", dict(default="truth", help="the filter's initial mean: truth, zero")),
+]
 
 
 def main(argv=None) -> int:
-    ap = OneLineParser(prog="python -m learning.direct_ppo", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--preset", default="quick")
-    ap.add_argument("--evader", default="random")
-    ap.add_argument("--arch", default="feedforward")
-    ap.add_argument("--kf-init", default="truth", help="the filter's initial mean: truth, zero")
-    add_run_arguments(ap)
-    args = ap.parse_args(argv)
-    over = dict(
-        evader=args.evader, arch=args.arch, kf_init=args.kf_init, seed=args.seed, device=args.device
-    )
-    over.update(overrides(args))
-    return run_training(ap, args, lambda: DirectPPOConfig.from_preset(args.preset, **over), train)
+    prog = "python -m learning.direct_ppo"
+    return training_main(argv, prog, __doc__, DirectPPOConfig, train, OPTIONS)
 
 
 if __name__ == "__main__":

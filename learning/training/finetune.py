@@ -31,7 +31,7 @@ import torch
 from evaders.checks import ConfigError, check_choice, check_int, check_number
 from evaders.registry import check_evader
 from learning.agents.networks import Student
-from learning.cli import RUN_OVERRIDES, OneLineParser, add_run_arguments, overrides, run_training
+from learning.cli import training_main
 from learning.training import loop, presets
 from learning.training.student import (
     GAME_TEACHER,
@@ -47,7 +47,7 @@ SUPERVISIONS = ("auto", "latent", "action")
 @dataclass(frozen=True)
 class FinetuneConfig(presets.PresetConfig):
     PRESETS = presets.FINETUNE
-    NESTED = ()
+    NESTED = {}
 
     student: str = ""  # a student checkpoint path
     evader: str = "dubins"
@@ -70,18 +70,11 @@ class FinetuneConfig(presets.PresetConfig):
         if not self.student:
             raise ConfigError(f"{c}.student is required (a student checkpoint path)")
         check_evader(c, self.evader)
-        check_int(c, "seed", self.seed, 0)
-        check_int(c, "num_envs", self.num_envs, 1)
-        check_int(c, "iterations", self.iterations, 1)
+        self.check_run()
         check_int(c, "chunk_steps", self.chunk_steps, 1)
         check_number(c, "lr", self.lr, 0.0, 1.0, lo_open=True)
         check_choice(c, "supervision", self.supervision, SUPERVISIONS)
         check_number(c, "max_grad_norm", self.max_grad_norm, 0.0, 1e6, lo_open=True)
-        check_int(c, "eval_every", self.eval_every, 0)
-        check_int(c, "eval_ics", self.eval_ics, 1)
-        check_int(c, "checkpoint_every", self.checkpoint_every, 1)
-        check_number(c, "max_minutes", self.max_minutes, 0.0, math.inf)
-        presets.check_device(c, self.device)
         # the student (and through it its teacher) is checked now, before any training
         _, scfg = load_student(self.student, f"{c}.student")
         if self.supervision == "latent" and not teacher_has_latent(scfg):
@@ -160,43 +153,28 @@ class FinetuneRun(DaggerRun):
         }
 
 
-def finetune(
-    cfg: FinetuneConfig,
-    out: str | Path,
-    *,
-    progress: bool = True,
-    resume: bool = True,
-    stop_after: int | None = None,
-) -> dict:
-    """Finetune (or resume) and return {'student', 'history', 'checkpoint'}; stop_after: return
-    after this many iterations of this call without a final checkpoint, as a kill would."""
+def finetune(cfg: FinetuneConfig, out: str | Path, **run) -> dict:
+    """Finetune (or resume) and return {'student', 'history', 'checkpoint'}; run: the options
+    of learning.training.loop.run (progress, resume, stop_after)."""
     student, _ = load_student(cfg.student, "FinetuneConfig.student")
     student = student.to(torch.device(cfg.device)).train()
     algo = FinetuneRun(cfg, student, cfg.student_config(), cfg.mode)
-    return loop.run(algo, out, progress=progress, resume=resume, stop_after=stop_after)
+    return loop.run(algo, out, **run)
+
+
+#: the CLI's own options; each given one overrides the config field of its name
+OPTIONS = [
+    ("--student", dict(required=True, help="student checkpoint.pt")),
+    ("--evader", dict(default="dubins")),
+    ("--supervision", dict(default="auto")),
+    ("--lr", dict(type=float)),
+    ("--chunk-steps", dict(type=int)),
+]
 
 
 def main(argv=None) -> int:
-    ap = OneLineParser(prog="python -m learning.finetune", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--student", required=True, help="student checkpoint.pt")
-    ap.add_argument("--evader", default="dubins")
-    ap.add_argument("--preset", default="quick")
-    ap.add_argument("--supervision", default="auto")
-    ap.add_argument("--lr", type=float)
-    ap.add_argument("--chunk-steps", type=int)
-    add_run_arguments(ap)
-    args = ap.parse_args(argv)
-    over = dict(
-        student=str(args.student),
-        evader=args.evader,
-        supervision=args.supervision,
-        seed=args.seed,
-        device=args.device,
-    )
-    over.update(overrides(args, RUN_OVERRIDES + ("lr", "chunk_steps")))
-    return run_training(
-        ap, args, lambda: FinetuneConfig.from_preset(args.preset, **over), finetune, before_after
-    )
+    prog = "python -m learning.finetune"
+    return training_main(argv, prog, __doc__, FinetuneConfig, finetune, OPTIONS, before_after)
 
 
 def before_after(history: list[dict]) -> list[str]:

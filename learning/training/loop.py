@@ -29,12 +29,12 @@ import numpy as np
 import torch
 from torch import Tensor
 
+import evaders as evaders_pkg
+from evaders.base import Evader
 from evaders.checks import ConfigError
 from learning import checkpoints
 from learning.training import curves
-from learning.world.env import WorldConfig
-from learning.world.episodes import initial_conditions, run_episodes
-from learning.world.sensing import SensingConfig
+from learning.world.episodes import capture_stats, initial_conditions, run_episodes
 
 
 def segment_seed(seed: int, segment: int) -> int:
@@ -75,18 +75,27 @@ class EpisodeStats:
         return row
 
 
-def fixed_ic_episodes(pursuer, evader, world: WorldConfig, sensing: SensingConfig | None,
-                      module: torch.nn.Module) -> dict:  # fmt: skip
-    """run_episodes on the fixed evaluation ICs (seed 0) of `world` (num_envs of them), with
-    `module` in eval mode meanwhile: the same ICs and random streams as learning.eval."""
-    world = dataclasses.replace(world, seed=0, stagger_start=False)
-    ics = initial_conditions(world.num_envs, 0, world)
+def greedy_episodes(pursuer, cfg, module: torch.nn.Module, n_ics: int, evader=None) -> dict:
+    """run_episodes of a greedy pursuer on the fixed evaluation ICs (seed 0: the same ICs and
+    random streams as learning.eval) in the world and sensing of a training config, with
+    `module` in eval mode meanwhile. evader: an Evader, a registry name (made with
+    cfg.evader_params) or None (cfg.evader)."""
+    if not isinstance(evader, Evader):
+        evader = evaders_pkg.make(evader or cfg.evader, **cfg.evader_params)
+    world = dataclasses.replace(cfg.world(0, n_ics), stagger_start=False)
+    ics = initial_conditions(n_ics, 0, world)
     was = module.training
     module.eval()
     try:
-        return run_episodes(pursuer, evader, ics, world, sensing)
+        return run_episodes(pursuer, evader, ics, world, cfg.sensing())
     finally:
         module.train(was)
+
+
+def greedy_eval(pursuer, cfg, module: torch.nn.Module, n_ics: int, evader=None) -> dict:
+    """The row numbers of greedy_episodes: eval_capture_rate and eval_mean_ttc."""
+    cap, ttc = capture_stats(greedy_episodes(pursuer, cfg, module, n_ics, evader))
+    return {"eval_capture_rate": cap, "eval_mean_ttc": ttc}
 
 
 class Training(ABC):

@@ -41,13 +41,12 @@ from evaders.checks import ConfigError, check_int, check_number
 from evaders.marl import MarlActorConfig, MarlEvader, save_actor
 from learning.agents.learned import TeacherPursuer
 from learning.agents.networks import EmpiricalNormalization, mlp
-from learning.cli import OneLineParser, add_run_arguments, overrides, run_training
+from learning.cli import training_main
 from learning.training import loop, presets
 from learning.training.ppo import PPO, PPOConfig, gaussian_log_prob
 from learning.training.storage import RolloutStorage
-from learning.training.teacher import greedy_episodes, load_teacher
+from learning.training.teacher import load_teacher
 from learning.world.env import PursuitEvasionEnv
-from learning.world.episodes import capture_stats
 
 #: the paper's curriculum milestones, as fractions of its 4001 iterations
 PAPER_MILESTONES = tuple(m / 4001 for m in (1800, 2000, 2400, 2800, 3100, 3800))
@@ -56,7 +55,7 @@ PAPER_MILESTONES = tuple(m / 4001 for m in (1800, 2000, 2400, 2800, 3100, 3800))
 @dataclass(frozen=True)
 class MarlConfig(presets.PresetConfig):
     PRESETS = presets.MARL
-    NESTED = ("actor", "ppo")
+    NESTED = {"actor": MarlActorConfig, "ppo": PPOConfig}
 
     pursuer: str = ""  # a teacher checkpoint (learning.training.teacher), trained vs random
     seed: int = 0
@@ -83,21 +82,11 @@ class MarlConfig(presets.PresetConfig):
         c = "MarlConfig"
         if not isinstance(self.pursuer, str) or not self.pursuer:
             raise ConfigError(f"{c}.pursuer = {self.pursuer!r} must name a teacher checkpoint")
-        check_int(c, "seed", self.seed, 0)
-        check_int(c, "num_envs", self.num_envs, 1)
-        check_int(c, "iterations", self.iterations, 1)
-        check_int(c, "checkpoint_every", self.checkpoint_every, 1)
-        check_int(c, "eval_every", self.eval_every, 0)
-        check_int(c, "eval_ics", self.eval_ics, 1)
-        check_number(c, "max_minutes", self.max_minutes, 0.0, math.inf)
+        self.check_run()
         check_number(c, "distance_reward", self.distance_reward, 0.0, 1e6)
         check_number(c, "capture_penalty", self.capture_penalty, 0.0, 1e6)
         check_number(c, "reward_scale", self.reward_scale, 0.0, 1e6, lo_open=True)
         check_number(c, "init_std", self.init_std, 0.0, 10.0, lo_open=True)
-        if isinstance(self.actor, dict):
-            object.__setattr__(self, "actor", MarlActorConfig(**self.actor))
-        if isinstance(self.ppo, dict):
-            object.__setattr__(self, "ppo", PPOConfig(**self.ppo))
         hidden = tuple(int(h) for h in self.critic_hidden)
         object.__setattr__(self, "critic_hidden", hidden)
         for i, h in enumerate(hidden):
@@ -115,7 +104,6 @@ class MarlConfig(presets.PresetConfig):
             raise ConfigError(
                 f"{c}.ppo.minibatches = {self.ppo.minibatches} exceeds the rollout's samples"
             )
-        presets.check_device(c, self.device)
         # the frozen pursuer: fails now, naming the field, if missing or not a teacher
         load_teacher(self.pursuer, f"{c}.pursuer")
 
@@ -235,13 +223,6 @@ class CurriculumPursuer(TeacherPursuer):
         return u * scale.to(u.dtype)
 
 
-def greedy_eval(model: MarlActorCritic, teacher, tcfg, n_ics: int) -> tuple[float, float]:
-    """(capture rate, mean time-to-capture over the captured) of the full-speed teacher against
-    the greedy evader on the fixed evaluation ICs (learning.training.teacher.greedy_episodes)."""
-    ev = MarlEvader(actor=copy.deepcopy(model.actor), config=model.config)
-    return capture_stats(greedy_episodes(teacher, tcfg, n_ics, ev))
-
-
 class MarlRun(loop.Training):
     """PPO of the evader against the frozen teacher, with the pursuer's speed curriculum."""
 
@@ -317,8 +298,10 @@ class MarlRun(loop.Training):
         return {**stats.row(), "pursuer_speed": speed, **update}
 
     def evaluate(self) -> dict:
-        cap, ttc = greedy_eval(self.model, self.teacher, self.tcfg, self.cfg.eval_ics)
-        return {"eval_capture_rate": cap, "eval_mean_ttc": ttc}
+        """The full-speed teacher against the greedy evader on the fixed evaluation ICs."""
+        ev = MarlEvader(actor=copy.deepcopy(self.model.actor), config=self.model.config)
+        pursuer = TeacherPursuer(self.teacher)
+        return loop.greedy_eval(pursuer, self.tcfg, self.teacher, self.cfg.eval_ics, ev)
 
     def postfix(self, row: dict) -> dict:
         return {**super().postfix(row), "speed": f"{row['pursuer_speed']:.2f}"}
@@ -330,31 +313,19 @@ class MarlRun(loop.Training):
         return {"evader": self.ev_path if complete else None}
 
 
-def train(
-    cfg: MarlConfig,
-    out: str | Path,
-    *,
-    progress: bool = True,
-    resume: bool = True,
-    stop_after: int | None = None,
-) -> dict:
-    """Train (or resume) and return {'evader': Path of evader.pt, 'history', 'checkpoint'}.
-
-    stop_after: return after this many iterations of *this* call without a final checkpoint,
-    as a kill would (for resume tests)."""
+def train(cfg: MarlConfig, out: str | Path, **run) -> dict:
+    """Train (or resume) and return {'evader': Path of evader.pt, 'history', 'checkpoint'};
+    run: the options of learning.training.loop.run (progress, resume, stop_after)."""
     algo = MarlRun(cfg, Path(out))
-    return loop.run(algo, out, progress=progress, resume=resume, stop_after=stop_after)
+    return loop.run(algo, out, **run)
+
+
+#: the CLI's own options; each given one overrides the config field of its name
+OPTIONS = [("--pursuer", dict(required=True, help="teacher checkpoint"))]
 
 
 def main(argv=None) -> int:
-    ap = OneLineParser(prog="python -m learning.marl", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--preset", default="quick")
-    ap.add_argument("--pursuer", required=True, help="teacher checkpoint (learning.teacher)")
-    add_run_arguments(ap)
-    args = ap.parse_args(argv)
-    over = dict(pursuer=str(args.pursuer), seed=args.seed, device=args.device)
-    over.update(overrides(args))
-    return run_training(ap, args, lambda: MarlConfig.from_preset(args.preset, **over), train)
+    return training_main(argv, "python -m learning.marl", __doc__, MarlConfig, train, OPTIONS)
 
 
 if __name__ == "__main__":

@@ -6,160 +6,61 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 
-from evaders.checks import ConfigError
+from evaders.checks import ConfigError, check_int, check_number
 
 PRESETS = ("smoke", "quick", "paper")
 
+
+def sizes(num_envs: int, iterations: int, checkpoint_every: int, eval_every: int,
+          eval_ics: int = 500, **more) -> dict:  # fmt: skip
+    """One preset: the run's size, its segments and evaluations, and what else it sets."""
+    return dict(num_envs=num_envs, iterations=iterations, checkpoint_every=checkpoint_every,
+                eval_every=eval_every, eval_ics=eval_ics, **more)  # fmt: skip
+
+
+def _ac(hidden: tuple, lstm: int, encoder: tuple | None = None) -> dict:
+    """An actor-critic's sizes (NetConfig): actor and critic alike."""
+    net = dict(actor_hidden=hidden, critic_hidden=hidden, lstm_hidden=lstm)
+    return net if encoder is None else {**net, "encoder_hidden": encoder}
+
+
+def _student(lstm: int, latent: tuple, policy: tuple) -> dict:
+    return dict(lstm_hidden=lstm, latent_hidden=latent, policy_hidden=policy)
+
+
+S, M, L = (32, 32), (128, 128), (512, 256, 128)  # the smoke, CPU and paper layer sizes
+
 TEACHER = {
-    "smoke": dict(
-        num_envs=64,
-        iterations=6,
-        checkpoint_every=2,
-        eval_every=0,
-        eval_ics=50,
-        net=dict(
-            actor_hidden=(32, 32), critic_hidden=(32, 32), encoder_hidden=(32,), lstm_hidden=32
-        ),
-    ),
-    "quick": dict(
-        num_envs=1024,
-        iterations=250,
-        checkpoint_every=25,
-        eval_every=10,
-        eval_ics=500,
-        net=dict(
-            actor_hidden=(128, 128), critic_hidden=(128, 128), encoder_hidden=(64,), lstm_hidden=64
-        ),
-    ),
-    "paper": dict(
-        num_envs=4096,
-        iterations=4001,
-        checkpoint_every=100,
-        eval_every=100,
-        eval_ics=500,
-        net=dict(
-            actor_hidden=(512, 256, 128),
-            critic_hidden=(512, 256, 128),
-            encoder_hidden=(512, 256, 128),
-            lstm_hidden=256,
-        ),
-    ),
+    "smoke": sizes(64, 6, 2, 0, 50, net=_ac(S, 32, encoder=(32,))),
+    "quick": sizes(1024, 250, 25, 10, net=_ac(M, 64, encoder=(64,))),
+    "paper": sizes(4096, 4001, 100, 100, net=_ac(L, 256, encoder=L)),
 }
-
 STUDENT = {
-    "smoke": dict(
-        num_envs=32,
-        iterations=6,
-        chunk_steps=10,
-        checkpoint_every=2,
-        eval_every=0,
-        eval_ics=50,
-        net=dict(lstm_hidden=32, latent_hidden=(32,), policy_hidden=(32, 32)),
-    ),
-    "quick": dict(
-        num_envs=256,
-        iterations=1500,
-        chunk_steps=20,
-        checkpoint_every=100,
-        eval_every=100,
-        eval_ics=500,
-        net=dict(lstm_hidden=128, latent_hidden=(64,), policy_hidden=(128, 128)),
-    ),
-    "paper": dict(
-        num_envs=8000,
-        iterations=4001,
-        chunk_steps=10,
-        checkpoint_every=100,
-        eval_every=100,
-        eval_ics=500,
-        net=dict(lstm_hidden=256, latent_hidden=(128,), policy_hidden=(512, 256, 128)),
-    ),
+    "smoke": sizes(32, 6, 2, 0, 50, chunk_steps=10, net=_student(32, (32,), S)),
+    "quick": sizes(256, 1500, 100, 100, chunk_steps=20, net=_student(128, (64,), M)),
+    "paper": sizes(8000, 4001, 100, 100, chunk_steps=10, net=_student(256, (128,), L)),
 }
-
 MARL = {
-    "smoke": dict(
-        num_envs=64,
-        iterations=6,
-        checkpoint_every=2,
-        eval_every=0,
-        eval_ics=50,
-        actor=dict(hidden=(32, 32)),
-        critic_hidden=(32, 32),
-        ppo=dict(steps_per_env=10),
-    ),
-    "quick": dict(
-        num_envs=1024,
-        iterations=200,
-        checkpoint_every=25,
-        eval_every=25,
-        eval_ics=500,
-        actor=dict(hidden=(128, 128)),
-        critic_hidden=(128, 128),
-        ppo=dict(steps_per_env=16),
-    ),
-    "paper": dict(
-        num_envs=4096,
-        iterations=4001,
-        checkpoint_every=100,
-        eval_every=100,
-        eval_ics=500,
-        actor=dict(hidden=(512, 256, 128)),
-        critic_hidden=(512, 256, 128),
-        ppo=dict(steps_per_env=24),
-    ),
-}
-
-
-# finetuning a student on a new evader (learning.finetune); quick: about 3 min on 2 CPU cores
+    "smoke": sizes(64, 6, 2, 0, 50, actor=dict(hidden=S), critic_hidden=S,
+                   ppo=dict(steps_per_env=10)),
+    "quick": sizes(1024, 200, 25, 25, actor=dict(hidden=M), critic_hidden=M,
+                   ppo=dict(steps_per_env=16)),
+    "paper": sizes(4096, 4001, 100, 100, actor=dict(hidden=L), critic_hidden=L,
+                   ppo=dict(steps_per_env=24)),
+}  # fmt: skip
+# finetuning a student on a new evader (learning.training.finetune); quick: ~3 min on 2 cores
 FINETUNE = {
-    "smoke": dict(
-        num_envs=16, iterations=4, chunk_steps=10, checkpoint_every=2, eval_every=2, eval_ics=50
-    ),
-    "quick": dict(
-        num_envs=256,
-        iterations=200,
-        chunk_steps=20,
-        checkpoint_every=50,
-        eval_every=10,
-        eval_ics=500,
-    ),
-    "paper": dict(
-        num_envs=1024,
-        iterations=200,
-        chunk_steps=10,
-        checkpoint_every=20,
-        eval_every=5,
-        eval_ics=500,
-    ),
+    "smoke": sizes(16, 4, 2, 2, 50, chunk_steps=10),
+    "quick": sizes(256, 200, 50, 10, chunk_steps=20),
+    "paper": sizes(1024, 200, 20, 5, chunk_steps=10),
 }
-
-# PPO directly on partial observations (learning.direct_ppo); quick: about 3 min on 2 CPU cores
+# PPO on partial observations (learning.training.direct_ppo); quick: ~3 min on 2 cores
 DIRECT_PPO = {
-    "smoke": dict(
-        num_envs=64,
-        iterations=4,
-        checkpoint_every=2,
-        eval_every=2,
-        eval_ics=50,
-        net=dict(actor_hidden=(32, 32), critic_hidden=(32, 32), lstm_hidden=32),
-    ),
-    "quick": dict(
-        num_envs=1024,
-        iterations=200,
-        checkpoint_every=25,
-        eval_every=20,
-        eval_ics=500,
-        net=dict(actor_hidden=(128, 128), critic_hidden=(128, 128), lstm_hidden=64),
-    ),
-    "paper": dict(
-        num_envs=4096,
-        iterations=4001,
-        checkpoint_every=100,
-        eval_every=100,
-        eval_ics=500,
-        net=dict(actor_hidden=(512, 256, 128), critic_hidden=(512, 256, 128), lstm_hidden=256),
-    ),
+    "smoke": sizes(64, 4, 2, 2, 50, net=_ac(S, 32)),
+    "quick": sizes(1024, 200, 25, 20, net=_ac(M, 64)),
+    "paper": sizes(4096, 4001, 100, 100, net=_ac(L, 256)),
 }
 
 
@@ -172,12 +73,28 @@ def preset(table: dict, name: str, owner: str) -> dict:
 class PresetConfig:
     """What every training config dataclass shares: JSON round trips and presets.
 
-    A subclass sets `PRESETS` (its table above) and `NESTED` (the fields that are config
-    dataclasses themselves, whose preset values an override updates rather than replaces).
+    A subclass sets `PRESETS` (its table above) and `NESTED` (field -> config dataclass, for
+    the fields that are configs themselves: given as dicts they are built, and their preset
+    values an override updates rather than replaces), and calls check_run in __post_init__.
     """
 
     PRESETS: dict = {}
-    NESTED: tuple[str, ...] = ()
+    NESTED: dict = {}
+
+    def check_run(self) -> None:
+        """Build the nested configs and check the run fields every training config has."""
+        c = type(self).__name__
+        for name, cls in self.NESTED.items():
+            if isinstance(getattr(self, name), dict):
+                object.__setattr__(self, name, cls(**getattr(self, name)))
+        check_int(c, "seed", self.seed, 0)
+        check_int(c, "num_envs", self.num_envs, 1)
+        check_int(c, "iterations", self.iterations, 1)
+        check_int(c, "checkpoint_every", self.checkpoint_every, 1)
+        check_int(c, "eval_every", self.eval_every, 0)
+        check_int(c, "eval_ics", self.eval_ics, 1)
+        check_number(c, "max_minutes", self.max_minutes, 0.0, math.inf)
+        check_device(c, self.device)
 
     def to_dict(self) -> dict:
         return json.loads(json.dumps(dataclasses.asdict(self)))

@@ -25,14 +25,13 @@ from pathlib import Path
 import torch
 from torch import Tensor
 
-import evaders as evaders_pkg
 from evaders.checks import ConfigError, check_choice, check_int, check_number
 from evaders.registry import check_evader
 from learning import checkpoints
 from learning.agents.game import GamePursuer
 from learning.agents.learned import StudentPursuer, TeacherPursuer, student_net
 from learning.agents.networks import Student, StudentNetConfig
-from learning.cli import RUN_OVERRIDES, OneLineParser, add_run_arguments, overrides, run_training
+from learning.cli import training_main
 from learning.training import loop, presets
 from learning.training.teacher import load_teacher
 from learning.world.env import PursuitEvasionEnv, WorldConfig
@@ -46,7 +45,7 @@ GAME_TEACHER = "game"  # the HJI game pursuer of learning.pursuers, instead of a
 @dataclass(frozen=True)
 class StudentConfig(presets.PresetConfig):
     PRESETS = presets.STUDENT
-    NESTED = ("net",)
+    NESTED = {"net": StudentNetConfig}
 
     teacher: str = GAME_TEACHER  # a teacher checkpoint path, or "game"
     mode: str = "partial"  # "full": true relative state; "partial": KF estimate, limited FOV
@@ -76,9 +75,7 @@ class StudentConfig(presets.PresetConfig):
     def __post_init__(self) -> None:
         c = "StudentConfig"
         check_choice(c, "mode", self.mode, ("full", "partial"))
-        check_int(c, "seed", self.seed, 0)
-        check_int(c, "num_envs", self.num_envs, 1)
-        check_int(c, "iterations", self.iterations, 1)
+        self.check_run()
         check_int(c, "chunk_steps", self.chunk_steps, 1)
         check_number(c, "lr", self.lr, 0.0, 1.0, lo_open=True)
         for i, m in enumerate(self.lr_milestones):
@@ -91,13 +88,6 @@ class StudentConfig(presets.PresetConfig):
         check_number(c, "latent_coef", self.latent_coef, 0.0, 1e6)
         check_number(c, "max_grad_norm", self.max_grad_norm, 0.0, 1e6, lo_open=True)
         check_number(c, "fov", self.fov, 0.0, 2 * math.pi, lo_open=True)
-        check_int(c, "checkpoint_every", self.checkpoint_every, 1)
-        check_int(c, "eval_every", self.eval_every, 0)
-        check_int(c, "eval_ics", self.eval_ics, 1)
-        check_number(c, "max_minutes", self.max_minutes, 0.0, math.inf)
-        if isinstance(self.net, dict):
-            object.__setattr__(self, "net", StudentNetConfig(**self.net))
-        presets.check_device(c, self.device)
         # the teacher is checked now, so a bad pointer fails before any training
         if self.teacher == GAME_TEACHER:
             tcfg = None
@@ -255,10 +245,8 @@ def load_student(path, field: str = "student") -> tuple[Student, StudentConfig]:
 
 def evaluate_student(student: Student, cfg: StudentConfig, n_ics: int, evader: str | None = None):
     """(capture rate, mean time-to-capture) on the fixed ICs (seed 0) in the student's mode."""
-    ev = evaders_pkg.make(evader or cfg.evader, **cfg.evader_params)
     pursuer = StudentPursuer(student, cfg.sensing())
-    world = cfg.world(0, n_ics)
-    return capture_stats(loop.fixed_ic_episodes(pursuer, ev, world, cfg.sensing(), student))
+    return capture_stats(loop.greedy_episodes(pursuer, cfg, student, n_ics, evader))
 
 
 class DaggerRun(loop.Training):
@@ -319,8 +307,8 @@ class DaggerRun(loop.Training):
         }
 
     def evaluate(self) -> dict:
-        cap, ttc = evaluate_student(self.student, self.scfg, self.cfg.eval_ics)
-        return {"eval_capture_rate": cap, "eval_mean_ttc": ttc}
+        pursuer = StudentPursuer(self.student, self.scfg.sensing())
+        return loop.greedy_eval(pursuer, self.scfg, self.student, self.cfg.eval_ics)
 
     def postfix(self, row: dict) -> dict:
         return {**super().postfix(row), "loss": f"{self.loss:.4f}"}
@@ -329,39 +317,30 @@ class DaggerRun(loop.Training):
         return {"student": self.student.eval() if complete else self.student}
 
 
-def train(
-    cfg: StudentConfig,
-    out: str | Path,
-    *,
-    progress: bool = True,
-    resume: bool = True,
-    stop_after: int | None = None,
-) -> dict:
+def train(cfg: StudentConfig, out: str | Path, **run) -> dict:
     """Train (or resume) and return {'student', 'history', 'checkpoint'}."""
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(cfg.seed)
         student = Student(cfg.mode, cfg.net).to(torch.device(cfg.device))
     algo = DaggerRun(cfg, student, cfg, student.parameters(), cfg.lr)
     algo.label = algo.desc = f"student {cfg.mode} vs {cfg.evader}"
-    return loop.run(algo, out, progress=progress, resume=resume, stop_after=stop_after)
+    return loop.run(algo, out, **run)
+
+
+#: the CLI's own options; each given one overrides the config field of its name
+OPTIONS = [
+    ("--teacher", dict(required=True, help="teacher checkpoint.pt, or 'game'")),
+    ("--mode", dict(default="partial")),
+    ("--evader", dict(default="")),
+    ("--beta-start", dict(type=float)),
+    ("--beta-end", dict(type=float)),
+    ("--beta-decay", dict(type=float)),
+]
 
 
 def main(argv=None) -> int:
-    ap = OneLineParser(prog="python -m learning.student", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--preset", default="quick")
-    ap.add_argument("--teacher", required=True, help="teacher checkpoint.pt, or 'game'")
-    ap.add_argument("--mode", default="partial")
-    ap.add_argument("--evader", default="")
-    add_run_arguments(ap)
-    ap.add_argument("--beta-start", type=float)
-    ap.add_argument("--beta-end", type=float)
-    ap.add_argument("--beta-decay", type=float)
-    args = ap.parse_args(argv)
-    over = dict(
-        teacher=args.teacher, mode=args.mode, evader=args.evader, seed=args.seed, device=args.device
-    )
-    over.update(overrides(args, RUN_OVERRIDES + ("beta_start", "beta_end", "beta_decay")))
-    return run_training(ap, args, lambda: StudentConfig.from_preset(args.preset, **over), train)
+    prog = "python -m learning.student"
+    return training_main(argv, prog, __doc__, StudentConfig, train, OPTIONS)
 
 
 if __name__ == "__main__":

@@ -10,25 +10,21 @@ The trained teacher plays as `agents.make("teacher", checkpoint=...)`.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import torch
 
-import evaders as evaders_pkg
-from evaders.base import Evader
 from evaders.checks import ConfigError, check_choice, check_int, check_number
 from evaders.registry import check_evader
 from learning import checkpoints
 from learning.agents.learned import TeacherPursuer, teacher_policy
 from learning.agents.networks import ARCHS, ActorCritic, NetConfig
-from learning.cli import OneLineParser, add_run_arguments, overrides, run_training
+from learning.cli import training_main
 from learning.training import loop, presets
 from learning.training.ppo import PPO, PPOConfig, gaussian_log_prob
 from learning.training.storage import RolloutStorage
 from learning.world.env import PursuitEvasionEnv, WorldConfig
-from learning.world.episodes import capture_stats
 from learning.world.features import ActionScale, TeacherObs
 from learning.world.sensing import SensingConfig
 
@@ -36,7 +32,7 @@ from learning.world.sensing import SensingConfig
 @dataclass(frozen=True)
 class TeacherConfig(presets.PresetConfig):
     PRESETS = presets.TEACHER
-    NESTED = ("net", "ppo")
+    NESTED = {"net": NetConfig, "ppo": PPOConfig}
 
     evader: str = "random"
     arch: str = "lookahead"
@@ -59,19 +55,9 @@ class TeacherConfig(presets.PresetConfig):
         c = "TeacherConfig"
         check_evader(c, self.evader)
         check_choice(c, "arch", self.arch, ARCHS)
-        check_int(c, "seed", self.seed, 0)
-        check_int(c, "num_envs", self.num_envs, 1)
-        check_int(c, "iterations", self.iterations, 1)
-        check_int(c, "checkpoint_every", self.checkpoint_every, 1)
-        check_int(c, "eval_every", self.eval_every, 0)
-        check_int(c, "eval_ics", self.eval_ics, 1)
-        check_number(c, "max_minutes", self.max_minutes, 0.0, math.inf)
+        self.check_run()
         check_int(c, "future_steps", self.future_steps, 1, 1000)
         check_number(c, "reward_scale", self.reward_scale, 0.0, 1e6, lo_open=True)
-        if isinstance(self.net, dict):
-            object.__setattr__(self, "net", NetConfig(**self.net))
-        if isinstance(self.ppo, dict):
-            object.__setattr__(self, "ppo", PPOConfig(**self.ppo))
         if self.ppo.minibatches > (
             self.num_envs if self.arch == "lookback" else self.num_envs * self.ppo.steps_per_env
         ):
@@ -79,7 +65,9 @@ class TeacherConfig(presets.PresetConfig):
                 f"{c}.ppo.minibatches = {self.ppo.minibatches} exceeds the rollout's "
                 f"{'environments' if self.arch == 'lookback' else 'samples'}"
             )
-        presets.check_device(c, self.device)
+
+    def sensing(self) -> None:
+        return None  # the teacher sees the true state
 
     def world(self, seed: int, num_envs: int | None = None) -> WorldConfig:
         return WorldConfig(
@@ -102,19 +90,9 @@ def load_teacher(path, field: str = "teacher") -> tuple[ActorCritic, TeacherConf
     return teacher_policy(ck, f"{field} = {str(path)!r}"), cfg
 
 
-def greedy_episodes(policy: ActorCritic, cfg: TeacherConfig, n_ics: int, evader: str | Evader = ""):
-    """The greedy policy on the fixed evaluation ICs (seed 0), true state. evader: a registry
-    name (default: cfg.evader; made with cfg.evader_params) or an Evader instance."""
-    if isinstance(evader, Evader):
-        ev = evader
-    else:
-        ev = evaders_pkg.make(evader or cfg.evader, **cfg.evader_params)
-    return loop.fixed_ic_episodes(TeacherPursuer(policy), ev, cfg.world(0, n_ics), None, policy)
-
-
-def greedy_eval(policy: ActorCritic, cfg: TeacherConfig, n_ics: int, evader: str = ""):
-    """(capture rate, mean time-to-capture over the captured) of greedy_episodes."""
-    return capture_stats(greedy_episodes(policy, cfg, n_ics, evader))
+def greedy_episodes(policy: ActorCritic, cfg: TeacherConfig, n_ics: int, evader=None) -> dict:
+    """The greedy teacher on the fixed evaluation ICs (loop.greedy_episodes), true state."""
+    return loop.greedy_episodes(TeacherPursuer(policy), cfg, policy, n_ics, evader)
 
 
 class PPORun(loop.Training):
@@ -202,10 +180,8 @@ def train(
     cfg: TeacherConfig,
     out: str | Path,
     *,
-    progress: bool = True,
-    resume: bool = True,
-    stop_after: int | None = None,
     probe=None,
+    **run,
 ) -> dict:
     """Train (or resume) and return {'policy', 'history', 'checkpoint'} (learning.training.loop).
 
@@ -218,24 +194,19 @@ def train(
     def evaluate(policy):
         if probe is not None:
             return probe(policy)
-        cap, ttc = greedy_eval(policy, cfg, cfg.eval_ics)
-        return {"eval_capture_rate": cap, "eval_mean_ttc": ttc}
+        return loop.greedy_eval(TeacherPursuer(policy), cfg, policy, cfg.eval_ics)
 
     build = TeacherObs(cfg.arch, cfg.world(0).horizon_s)
     algo = PPORun(cfg, policy, build, kind="teacher", evaluate=evaluate)
-    return loop.run(algo, out, progress=progress, resume=resume, stop_after=stop_after)
+    return loop.run(algo, out, **run)
+
+
+#: the CLI's own options; each given one overrides the config field of its name
+OPTIONS = [("--evader", dict(default="random")), ("--arch", dict(default="lookahead"))]
 
 
 def main(argv=None) -> int:
-    ap = OneLineParser(prog="python -m learning.teacher", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--preset", default="quick")
-    ap.add_argument("--evader", default="random")
-    ap.add_argument("--arch", default="lookahead")
-    add_run_arguments(ap)
-    args = ap.parse_args(argv)
-    over = dict(evader=args.evader, arch=args.arch, seed=args.seed, device=args.device)
-    over.update(overrides(args))
-    return run_training(ap, args, lambda: TeacherConfig.from_preset(args.preset, **over), train)
+    return training_main(argv, "python -m learning.teacher", __doc__, TeacherConfig, train, OPTIONS)
 
 
 if __name__ == "__main__":
