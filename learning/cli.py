@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -40,18 +41,32 @@ def last_row(history: list[dict]) -> list[str]:
     return [json.dumps({k: v for k, v in last.items() if isinstance(v, int | float)})]
 
 
-def training_main(argv, prog: str, doc: str, config, train, options=(), report=last_row) -> int:
-    """A training CLI: --preset, the run arguments and `options` ((flag, argparse keywords)
-    pairs); every option given (not None) overrides the config field of its name."""
-    ap = OneLineParser(prog=prog, description=doc.split("\n\n")[0])
-    ap.add_argument("--preset", default="quick")
-    for flag, kw in options:
-        ap.add_argument(flag, **kw)
-    add_run_arguments(ap)
-    args = ap.parse_args(argv)
-    names = tuple(flag.lstrip("-").replace("-", "_") for flag, _ in options)
-    over = dict(seed=args.seed, device=args.device, **overrides(args, RUN_OVERRIDES + names))
-    return run_training(ap, args, lambda: config.from_preset(args.preset, **over), train, report)
+def training_cli(prog: str, doc: str, config, train, options=(), required=(), report=last_row):
+    """The main(argv) of a training CLI: --preset, the run arguments, and a --FIELD option for
+    each config field named in `options` (typed like its default; those in `required` must
+    be given); every option given overrides its config field."""
+    fields = {f.name: f for f in dataclasses.fields(config)}
+
+    def main(argv=None) -> int:
+        ap = OneLineParser(prog=prog, description=doc.split("\n\n")[0])
+        ap.add_argument("--preset", default="quick")
+        for name in options:
+            default = fields[name].default
+            ap.add_argument(
+                "--" + name.replace("_", "-"),
+                type=type(default),
+                required=name in required,
+                help=f"{config.__name__}.{name} (default {default!r})",
+            )
+        add_run_arguments(ap)
+        args = ap.parse_args(argv)
+        over = dict(seed=args.seed, device=args.device)
+        over.update(overrides(args, RUN_OVERRIDES + tuple(options)))
+        return run_training(
+            ap, args, lambda: config.from_preset(args.preset, **over), train, report
+        )
+
+    return main
 
 
 def run_training(ap, args, make_config, train, report=last_row) -> int:

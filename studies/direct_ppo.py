@@ -89,22 +89,13 @@ def main(argv=None) -> int:
     curves.plot_curves(
         histories, out / "curves.png", ("reward", "capture_rate", "eval_capture_rate")
     )
-    return finish(
-        out,
-        PROG,
-        argv,
-        [
-            "# Direct PPO on partial observations",
-            "",
-            f"Preset `{args.preset}`, seeds {seeds}, {ds.sizes['ic']} ICs; every pursuer acts on "
-            "the FOV camera (1.54 rad) + Kalman filter; trained against the random evader.",
-            "",
-            tables.markdown(rows),
-            "",
-            *claims(ds),
-            "",
-        ],
-    )
+    head = [
+        "# Direct PPO on partial observations",
+        "",
+        f"Preset `{args.preset}`, seeds {seeds}, {ds.sizes['ic']} ICs; every pursuer acts on "
+        "the FOV camera (1.54 rad) + Kalman filter; trained against the random evader.",
+    ]
+    return finish(out, PROG, argv, [*head, "", tables.markdown(rows), "", *claims(ds), ""])
 
 
 if __name__ == "__main__":

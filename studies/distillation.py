@@ -121,23 +121,14 @@ def main(argv=None) -> int:
     plt.close(fig)
     rows = tables.summarise(view)
     tables.write_csv(rows, out / "summary.csv")
-    return finish(
-        out,
-        PROG,
-        argv,
-        [
-            "# Distillation: each teacher vs its own evader, full vs partial observation",
-            "",
-            f"Preset `{args.preset}`, seeds {list(view.seed.values)}, {view.sizes['ic']} ICs. "
-            "Rows: full = the teacher (PPO with the privileged future; for game the HJI "
-            "pursuer), partial = its DAgger student on the KF estimate (FOV 1.54 rad).",
-            "",
-            tables.markdown(rows),
-            "",
-            *claims(view),
-            "",
-        ],
-    )
+    head = [
+        "# Distillation: each teacher vs its own evader, full vs partial observation",
+        "",
+        f"Preset `{args.preset}`, seeds {list(view.seed.values)}, {view.sizes['ic']} ICs. "
+        "Rows: full = the teacher (PPO with the privileged future; for game the HJI "
+        "pursuer), partial = its DAgger student on the KF estimate (FOV 1.54 rad).",
+    ]
+    return finish(out, PROG, argv, [*head, "", tables.markdown(rows), "", *claims(view), ""])
 
 
 if __name__ == "__main__":

@@ -15,41 +15,23 @@ from evaders.checks import ConfigError
 GAME = dict(backend="fused")
 SMOKE_GAME = dict(GAME, shape=[31, 31, 16], extent=10.0, accuracy="low", save_every=1.0)
 
+
+def _pipeline(seeds: list[int], ics: int, jobs: int, game: dict, size: str, *,
+              teacher: dict | None = None, student: dict | None = None) -> dict:  # fmt: skip
+    """A pipeline preset: every component at the learning preset `size`, with overrides."""
+    same = {k: (size, {}) for k in ("marl", "finetune", "direct_ppo")}
+    return dict(seeds=seeds, ics=ics, jobs=jobs, game=game, teacher=(size, teacher or {}),
+                student=(size, student or {}), **same)  # fmt: skip
+
+
+SMOKE_RUN = dict(iterations=4, checkpoint_every=2)
 PIPELINE = {
-    "smoke": dict(
-        seeds=[0],
-        ics=40,
-        jobs=2,
-        game=SMOKE_GAME,
-        teacher=("smoke", dict(iterations=4, checkpoint_every=2)),
-        marl=("smoke", {}),
-        student=("smoke", dict(iterations=4, checkpoint_every=2)),
-        finetune=("smoke", {}),
-        direct_ppo=("smoke", {}),
-    ),
-    "default": dict(
-        seeds=[0, 1, 2],
-        ics=500,
-        jobs=2,
-        game=GAME,
-        teacher=("quick", dict(iterations=150, eval_every=0)),
-        marl=("quick", {}),
-        student=("quick", dict(iterations=600, eval_every=0)),
-        finetune=("quick", {}),
-        direct_ppo=("quick", {}),
-    ),
-    "paper": dict(
-        seeds=[0, 1, 2],
-        ics=500,
-        jobs=1,
-        game=GAME,
-        teacher=("paper", {}),
-        marl=("paper", {}),
-        student=("paper", {}),
-        finetune=("paper", {}),
-        direct_ppo=("paper", {}),
-    ),
-}
+    "smoke": _pipeline([0], 40, 2, SMOKE_GAME, "smoke", teacher=SMOKE_RUN, student=SMOKE_RUN),
+    "default": _pipeline([0, 1, 2], 500, 2, GAME, "quick",
+                         teacher=dict(iterations=150, eval_every=0),
+                         student=dict(iterations=600, eval_every=0)),
+    "paper": _pipeline([0, 1, 2], 500, 1, GAME, "paper"),
+}  # fmt: skip
 
 
 def pipeline_preset(name: str) -> dict:

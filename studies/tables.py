@@ -8,14 +8,13 @@ stay paired), 95 % percentile intervals.
 
 from __future__ import annotations
 
-import csv
 import math
-import os
 from collections.abc import Callable, Sequence
-from pathlib import Path
 
 import numpy as np
 import xarray as xr
+
+from learning.training.curves import write_csv  # noqa: F401 - the studies' CSV writer too
 
 STATS = ("capture_rate", "mean_ttc", "median_ttc")
 
@@ -105,20 +104,6 @@ def oracle_rows(ds: xr.Dataset, n_boot: int = 1000) -> list[dict]:
             row[st], row[st + "_lo"], row[st + "_hi"] = bootstrap(np.isfinite(t), t, st, n_boot)
         rows.append(row)
     return rows
-
-
-def write_csv(rows: Sequence[dict], path: str | os.PathLike) -> Path:
-    path = Path(path)
-    keys: list[str] = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-    tmp = path.with_name(f".{path.name}.tmp")
-    with open(tmp, "w", newline="") as f:
-        w = csv.DictWriter(f, keys)
-        w.writeheader()
-        w.writerows(rows)
-    os.replace(tmp, path)
-    return path
 
 
 def ci(row: dict, stat: str, digits: int = 2) -> str:

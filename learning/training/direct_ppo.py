@@ -24,7 +24,7 @@ from evaders.checks import ConfigError, check_choice, check_number
 from evaders.registry import check_evader
 from learning.agents.learned import DirectPPOPursuer
 from learning.agents.networks import DIRECT_ARCHS, NetConfig, direct_actor_critic
-from learning.cli import training_main
+from learning.cli import training_cli
 from learning.training import loop, presets
 from learning.training.ppo import PPOConfig
 from learning.training.teacher import PPORun
@@ -34,34 +34,27 @@ from learning.world.sensing import SensingConfig, camera
 
 
 @dataclass(frozen=True)
-class DirectPPOConfig(presets.PresetConfig):
+class DirectPPOConfig(presets.RunConfig):
     PRESETS = presets.DIRECT_PPO
     NESTED = {"net": NetConfig, "ppo": PPOConfig}
 
     evader: str = "random"
-    arch: str = "feedforward"  # "feedforward" or "recurrent"
-    seed: int = 0
-    num_envs: int = 1024
-    iterations: int = 200
-    checkpoint_every: int = 25
-    eval_every: int = 20
-    eval_ics: int = 500
-    max_minutes: float = 0.0
-    fov: float = 1.54  # [rad] the camera
-    kf_init: str = "truth"  # the filter's initial mean: "truth" (the SPEC world) or "zero"
-    reward_scale: float = 1.0
-    device: str = "cpu"
     evader_params: dict = field(default_factory=dict)
+    arch: str = "feedforward"  # "feedforward" or "recurrent"
     net: NetConfig = field(default_factory=NetConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
+    reward_scale: float = 1.0
+    eval_every: int = 20
+    fov: float = 1.54  # [rad] the camera
+    kf_init: str = "truth"  # the filter's initial mean: "truth" (the SPEC world) or "zero"
 
     def __post_init__(self) -> None:
         c = "DirectPPOConfig"
+        self.check_run()
         check_evader(c, self.evader)
         check_choice(c, "arch", self.arch, tuple(DIRECT_ARCHS))
-        self.check_run()
-        check_number(c, "fov", self.fov, 0.0, 2 * math.pi, lo_open=True)
         check_choice(c, "kf_init", self.kf_init, ("truth", "zero"))
+        check_number(c, "fov", self.fov, 0.0, 2 * math.pi, lo_open=True)
         check_number(c, "reward_scale", self.reward_scale, 0.0, 1e6, lo_open=True)
         units = self.num_envs * (1 if self.arch == "recurrent" else self.ppo.steps_per_env)
         if self.ppo.minibatches > units:
@@ -97,17 +90,10 @@ def train(cfg: DirectPPOConfig, out: str | Path, **run) -> dict:
     return loop.run(algo, out, **run)
 
 
-#: the CLI's own options; each given one overrides the config field of its name
-OPTIONS = [
-    ("--evader", dict(default="random")),
-    ("--arch", dict(default="feedforward")),
-    ("--kf-init", dict(default="truth", help="the filter's initial mean: truth, zero")),
-]
-
-
-def main(argv=None) -> int:
-    prog = "python -m learning.direct_ppo"
-    return training_main(argv, prog, __doc__, DirectPPOConfig, train, OPTIONS)
+#: the CLI: its options are the config fields it names
+main = training_cli(
+    "python -m learning.direct_ppo", __doc__, DirectPPOConfig, train, ("evader", "arch", "kf_init")
+)
 
 
 if __name__ == "__main__":

@@ -31,7 +31,7 @@ import torch
 from evaders.checks import ConfigError, check_choice, check_int, check_number
 from evaders.registry import check_evader
 from learning.agents.networks import Student
-from learning.cli import training_main
+from learning.cli import training_cli
 from learning.training import loop, presets
 from learning.training.student import (
     GAME_TEACHER,
@@ -45,24 +45,18 @@ SUPERVISIONS = ("auto", "latent", "action")
 
 
 @dataclass(frozen=True)
-class FinetuneConfig(presets.PresetConfig):
+class FinetuneConfig(presets.RunConfig):
     PRESETS = presets.FINETUNE
     NESTED = {}
 
     student: str = ""  # a student checkpoint path
     evader: str = "dubins"
-    seed: int = 0
     num_envs: int = 256
-    iterations: int = 200
     chunk_steps: int = 20  # steps per rollout and per truncated-BPTT window
     lr: float = 1e-3
     supervision: str = "auto"  # auto: latent if the student's teacher has one, else action
     max_grad_norm: float = 1.0
-    eval_every: int = 10  # iterations between evaluations on the fixed ICs; 0: off
-    eval_ics: int = 500
     checkpoint_every: int = 50
-    max_minutes: float = 0.0  # wall-clock limit; 0: none
-    device: str = "cpu"
     evader_params: dict = field(default_factory=dict)
 
     def __post_init__(self) -> None:
@@ -162,21 +156,6 @@ def finetune(cfg: FinetuneConfig, out: str | Path, **run) -> dict:
     return loop.run(algo, out, **run)
 
 
-#: the CLI's own options; each given one overrides the config field of its name
-OPTIONS = [
-    ("--student", dict(required=True, help="student checkpoint.pt")),
-    ("--evader", dict(default="dubins")),
-    ("--supervision", dict(default="auto")),
-    ("--lr", dict(type=float)),
-    ("--chunk-steps", dict(type=int)),
-]
-
-
-def main(argv=None) -> int:
-    prog = "python -m learning.finetune"
-    return training_main(argv, prog, __doc__, FinetuneConfig, finetune, OPTIONS, before_after)
-
-
 def before_after(history: list[dict]) -> list[str]:
     """The un-adapted student's evaluation and the last one, as two JSON lines."""
     first, last = history[0], history[-1]
@@ -185,6 +164,18 @@ def before_after(history: list[dict]) -> list[str]:
         json.dumps({"before": {k: first[k] for k in keep if k in first}}),
         json.dumps({"after": {k: last[k] for k in keep if k in last}}),
     ]
+
+
+#: the CLI: its options are the config fields it names
+main = training_cli(
+    "python -m learning.finetune",
+    __doc__,
+    FinetuneConfig,
+    finetune,
+    ("student", "evader", "supervision", "lr", "chunk_steps"),
+    required=("student",),
+    report=before_after,
+)
 
 
 if __name__ == "__main__":

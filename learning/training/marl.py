@@ -41,7 +41,7 @@ from evaders.checks import ConfigError, check_int, check_number
 from evaders.marl import MarlActorConfig, MarlEvader, save_actor
 from learning.agents.learned import TeacherPursuer
 from learning.agents.networks import EmpiricalNormalization, mlp
-from learning.cli import training_main
+from learning.cli import training_cli
 from learning.training import loop, presets
 from learning.training.ppo import PPO, PPOConfig, gaussian_log_prob
 from learning.training.storage import RolloutStorage
@@ -53,19 +53,13 @@ PAPER_MILESTONES = tuple(m / 4001 for m in (1800, 2000, 2400, 2800, 3100, 3800))
 
 
 @dataclass(frozen=True)
-class MarlConfig(presets.PresetConfig):
+class MarlConfig(presets.RunConfig):
     PRESETS = presets.MARL
     NESTED = {"actor": MarlActorConfig, "ppo": PPOConfig}
 
     pursuer: str = ""  # a teacher checkpoint (learning.training.teacher), trained vs random
-    seed: int = 0
-    num_envs: int = 1024
     iterations: int = 300
-    checkpoint_every: int = 25  # iterations per segment (learning.training.loop)
     eval_every: int = 25  # iterations between greedy evaluations on fixed ICs; 0: off
-    eval_ics: int = 500
-    max_minutes: float = 0.0  # stop after this much wall-clock; 0: no limit
-    device: str = "cpu"
     distance_reward: float = 0.4  # evader reward +distance_reward * d^2 per step
     capture_penalty: float = 16.0  # and -capture_penalty on capture
     reward_scale: float = 0.01  # the learner sees reward * reward_scale (curves: unscaled)
@@ -320,12 +314,10 @@ def train(cfg: MarlConfig, out: str | Path, **run) -> dict:
     return loop.run(algo, out, **run)
 
 
-#: the CLI's own options; each given one overrides the config field of its name
-OPTIONS = [("--pursuer", dict(required=True, help="teacher checkpoint"))]
-
-
-def main(argv=None) -> int:
-    return training_main(argv, "python -m learning.marl", __doc__, MarlConfig, train, OPTIONS)
+#: the CLI: its options are the config fields it names
+main = training_cli(
+    "python -m learning.marl", __doc__, MarlConfig, train, ("pursuer",), required=("pursuer",)
+)
 
 
 if __name__ == "__main__":

@@ -7,6 +7,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from dataclasses import dataclass
 
 from evaders.checks import ConfigError, check_int, check_number
 
@@ -119,6 +120,21 @@ class PresetConfig:
     @classmethod
     def from_preset(cls, name: str = "quick", **overrides):
         return cls(**cls.preset_values(name, **overrides))
+
+
+@dataclass(frozen=True)
+class RunConfig(PresetConfig):
+    """The run fields every training config has (learning.training.loop reads them); a
+    subclass redeclares those whose default differs."""
+
+    seed: int = 0
+    num_envs: int = 1024
+    iterations: int = 200
+    checkpoint_every: int = 25  # iterations per segment (learning.training.loop)
+    eval_every: int = 10  # iterations between greedy evaluations on fixed ICs; 0: off
+    eval_ics: int = 500
+    max_minutes: float = 0.0  # stop after this much wall-clock; 0: no limit
+    device: str = "cpu"
 
 
 def check_device(owner: str, device: str) -> None:

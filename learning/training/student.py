@@ -31,7 +31,7 @@ from learning import checkpoints
 from learning.agents.game import GamePursuer
 from learning.agents.learned import StudentPursuer, TeacherPursuer, student_net
 from learning.agents.networks import Student, StudentNetConfig
-from learning.cli import training_main
+from learning.cli import training_cli
 from learning.training import loop, presets
 from learning.training.teacher import load_teacher
 from learning.world.env import PursuitEvasionEnv, WorldConfig
@@ -43,14 +43,13 @@ GAME_TEACHER = "game"  # the HJI game pursuer of learning.pursuers, instead of a
 
 
 @dataclass(frozen=True)
-class StudentConfig(presets.PresetConfig):
+class StudentConfig(presets.RunConfig):
     PRESETS = presets.STUDENT
     NESTED = {"net": StudentNetConfig}
 
     teacher: str = GAME_TEACHER  # a teacher checkpoint path, or "game"
     mode: str = "partial"  # "full": true relative state; "partial": KF estimate, limited FOV
     evader: str = ""  # "": the teacher's evader ("game" for the game teacher)
-    seed: int = 0
     num_envs: int = 256
     iterations: int = 1500
     chunk_steps: int = 20  # steps per rollout and per truncated-BPTT window
@@ -65,9 +64,6 @@ class StudentConfig(presets.PresetConfig):
     fov: float = 1.54  # [rad] the camera of the partial mode
     checkpoint_every: int = 100
     eval_every: int = 100
-    eval_ics: int = 500
-    max_minutes: float = 0.0
-    device: str = "cpu"
     evader_params: dict = field(default_factory=dict)
     teacher_params: dict = field(default_factory=dict)  # the game teacher's solve parameters
     net: StudentNetConfig = field(default_factory=StudentNetConfig)
@@ -327,20 +323,15 @@ def train(cfg: StudentConfig, out: str | Path, **run) -> dict:
     return loop.run(algo, out, **run)
 
 
-#: the CLI's own options; each given one overrides the config field of its name
-OPTIONS = [
-    ("--teacher", dict(required=True, help="teacher checkpoint.pt, or 'game'")),
-    ("--mode", dict(default="partial")),
-    ("--evader", dict(default="")),
-    ("--beta-start", dict(type=float)),
-    ("--beta-end", dict(type=float)),
-    ("--beta-decay", dict(type=float)),
-]
-
-
-def main(argv=None) -> int:
-    prog = "python -m learning.student"
-    return training_main(argv, prog, __doc__, StudentConfig, train, OPTIONS)
+#: the CLI: its options are the config fields it names
+main = training_cli(
+    "python -m learning.student",
+    __doc__,
+    StudentConfig,
+    train,
+    ("teacher", "mode", "evader", "beta_start", "beta_end", "beta_decay"),
+    required=("teacher",),
+)
 
 
 if __name__ == "__main__":

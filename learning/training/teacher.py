@@ -20,7 +20,7 @@ from evaders.registry import check_evader
 from learning import checkpoints
 from learning.agents.learned import TeacherPursuer, teacher_policy
 from learning.agents.networks import ARCHS, ActorCritic, NetConfig
-from learning.cli import training_main
+from learning.cli import training_cli
 from learning.training import loop, presets
 from learning.training.ppo import PPO, PPOConfig, gaussian_log_prob
 from learning.training.storage import RolloutStorage
@@ -30,23 +30,16 @@ from learning.world.sensing import SensingConfig
 
 
 @dataclass(frozen=True)
-class TeacherConfig(presets.PresetConfig):
+class TeacherConfig(presets.RunConfig):
     PRESETS = presets.TEACHER
     NESTED = {"net": NetConfig, "ppo": PPOConfig}
 
     evader: str = "random"
     arch: str = "lookahead"
-    seed: int = 0
-    num_envs: int = 1024
     iterations: int = 250
-    checkpoint_every: int = 25  # iterations per segment (learning.training.loop)
-    eval_every: int = 10  # iterations between greedy evaluations on fixed ICs; 0: off
-    eval_ics: int = 500
-    max_minutes: float = 0.0  # stop after this much wall-clock; 0: no limit
     future_steps: int = 8
     lag_tau: float = 0.0
     reward_scale: float = 1.0  # the learner sees reward * reward_scale (curves: unscaled)
-    device: str = "cpu"
     evader_params: dict = field(default_factory=dict)
     net: NetConfig = field(default_factory=NetConfig)
     ppo: PPOConfig = field(default_factory=PPOConfig)
@@ -201,12 +194,8 @@ def train(
     return loop.run(algo, out, **run)
 
 
-#: the CLI's own options; each given one overrides the config field of its name
-OPTIONS = [("--evader", dict(default="random")), ("--arch", dict(default="lookahead"))]
-
-
-def main(argv=None) -> int:
-    return training_main(argv, "python -m learning.teacher", __doc__, TeacherConfig, train, OPTIONS)
+#: the CLI: its options are the config fields it names
+main = training_cli("python -m learning.teacher", __doc__, TeacherConfig, train, ("evader", "arch"))
 
 
 if __name__ == "__main__":
