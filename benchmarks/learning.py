@@ -2,7 +2,7 @@
 
     python -m benchmarks.learning [--preset quick] [--seed 0] [--ics 500] [--device cpu]
 
-1. the clairvoyant bound of the evaluation ICs vs the random evader (learning.clairvoyant);
+1. the clairvoyant bound of the evaluation ICs vs the random evader (learning.eval.clairvoyant);
 2. the preset's lookahead teacher trained against the random evader, probed every eval_every
    iterations on the ICs: minutes of training wall-clock until >= 99 % capture with a mean
    time-to-capture within 1.15x the clairvoyant bound (mean over ICs of t / t_clairvoyant);

@@ -1,4 +1,4 @@
-"""World speed: environment steps per second of the batched world (learning.env).
+"""World speed: environment steps per second of the batched world (learning.world.env).
 
     python -m benchmarks.world [--envs 4096] [--seconds 1.0] [--repeats 3] [--no-game]
 

@@ -3,7 +3,7 @@
 
 Each names the learning preset of every trained component (learning/presets.py) and its
 overrides, the seeds, the evaluation ICs and the game's value-tube solve parameters
-(evaders.game.GameSolveConfig; no shape = the default 101 x 101 x 64 tube). The game's
+(evaders.value_tube.GameSolveConfig; no shape = the default 101 x 101 x 64 tube). The game's
 policy backend is named rather than left to its default: the fused and JAX kernels agree only to
 round-off, so the stage keys must change with it.
 """

@@ -39,7 +39,7 @@ from learning.world.episodes import capture_stats
 from learning.world.features import ActionScale, student_obs
 from learning.world.sensing import SensingConfig, camera
 
-GAME_TEACHER = "game"  # the HJI game pursuer of learning.pursuers, instead of a checkpoint
+GAME_TEACHER = "game"  # the HJI game pursuer (learning.agents.game), instead of a checkpoint
 
 
 @dataclass(frozen=True)
