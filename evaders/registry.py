@@ -6,8 +6,10 @@ package; it is imported and called with the same keyword parameters.
 
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import importlib
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from typing import Any
 
 from evaders.checks import ConfigError
@@ -78,8 +80,31 @@ def names() -> list[str]:
     return EVADERS.names()
 
 
+_NO_IMPORTS = contextvars.ContextVar("no_imports", default=False)
+
+
+@contextlib.contextmanager
+def no_imports() -> Iterator[None]:
+    """While a config read from a file is checked: its "pkg.module:Class" names are checked
+    for form only, never imported (opening a checkpoint runs no code it names)."""
+    token = _NO_IMPORTS.set(True)
+    try:
+        yield
+    finally:
+        _NO_IMPORTS.reset(token)
+
+
+def imports_allowed() -> bool:
+    return not _NO_IMPORTS.get()
+
+
 def check_evader(owner: str, name: str) -> str:
-    """A config's evader field: a registered name or an importable "pkg.module:Class"."""
+    """A config's evader field: a registered name or an importable "pkg.module:Class" (only
+    its form is checked under no_imports)."""
+    if ":" in name and not imports_allowed():
+        module, _, attr = name.partition(":")
+        if module and attr.isidentifier():
+            return name
     try:
         EVADERS.resolve(name)
     except ValueError:

@@ -11,6 +11,9 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import re
+import sys
+import time
 import uuid
 from pathlib import Path
 
@@ -46,7 +49,12 @@ def content_hash(ds: xr.Dataset) -> str:
     return h.hexdigest()
 
 
+KEY = re.compile(r"[0-9a-f]{16}")
+
+
 def path_of(key: str, directory=None) -> Path:
+    if not KEY.fullmatch(key):  # a key names a file in the cache, never a path elsewhere
+        raise CacheError(f"{key!r} is not a cache key (16 hex digits; `python -m hjreach ls`)")
     return cache_dir(directory) / f"{key}.nc"
 
 
@@ -78,12 +86,12 @@ def load(key_or_path, directory=None) -> xr.Dataset:
         with xr.open_dataset(path, engine=ENGINE) as ds:
             ds = ds.load()
     except Exception as exc:  # h5py raises several types for truncated or garbled files
-        raise CacheError(f"{path}: unreadable ({type(exc).__name__}: {exc}); delete it") from exc
+        raise CacheError(f"{path}: unreadable ({type(exc).__name__}: {exc})") from exc
     stored = ds.attrs.get("content_hash")
     if stored is None or stored != content_hash(ds):
-        raise CacheError(f"{path}: content hash mismatch (file altered or corrupted); delete it")
+        raise CacheError(f"{path}: content hash mismatch (file altered or corrupted)")
     if ds.attrs.get("key") != path.stem or key_of(json.loads(ds.attrs["config"])) != path.stem:
-        raise CacheError(f"{path}: its config does not hash to its name; delete it")
+        raise CacheError(f"{path}: its config does not hash to its name")
     return ds
 
 
@@ -99,11 +107,23 @@ def cached_solve(
     """(solution, key, hit): the cached solution if present and intact, else solve and store."""
     target = game.default_target() if target is None else target
     key = key_of(solve_config(game, grid, target, np.asarray(times, np.float64), settings))
-    if path_of(key, directory).exists():
-        return load(key, directory), key, True
+    path = path_of(key, directory)
+    if path.exists():
+        try:
+            return load(key, directory), key, True
+        except CacheError as exc:  # derived data: keep the bad file for a look, solve again
+            aside = move_aside(path)
+            sys.stderr.write(f"hjreach: {exc}; moved to {aside.name}, solving again\n")
     ds = solve(game, grid, times, target, settings, progress=progress)
     save(ds, directory)
     return load(key, directory), key, False
+
+
+def move_aside(path: Path) -> Path:
+    """Rename a broken cache file out of the cache's way (kept beside it, never loaded)."""
+    aside = path.with_name(f".{path.stem}.corrupt-{time.strftime('%Y%m%dT%H%M%S')}")
+    os.replace(path, aside)
+    return aside
 
 
 def entries(directory=None) -> list[Path]:

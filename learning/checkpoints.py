@@ -57,3 +57,18 @@ def load(path: str | os.PathLike, kind: str | None = None, field: str = "checkpo
         )
     payload["config"] = json.loads(payload["config"])
     return payload
+
+
+def relocate(config, anchor: str | os.PathLike):
+    """A config read from the checkpoint `anchor`, with each checkpoint path in it (a string
+    ending in .pt) that no longer exists looked up again where a moved studies cache put it:
+    the same <kind>/<key>/<file> under the cache root of `anchor` (itself such a file).
+    Paths that exist, and everything else, are kept as they are."""
+    if isinstance(config, dict):
+        return {k: relocate(v, anchor) for k, v in config.items()}
+    if isinstance(config, list):
+        return [relocate(v, anchor) for v in config]
+    if isinstance(config, str) and config.endswith(".pt") and not Path(config).exists():
+        moved = Path(anchor).absolute().parents[2].joinpath(*Path(config).parts[-3:])
+        return str(moved) if moved.exists() else config
+    return config

@@ -134,3 +134,31 @@ def test_cli_bad_input_is_one_line_and_exit_2(cache, extra, message):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and message in lines[0] and "Traceback" not in proc.stderr
+
+
+@pytest.mark.parametrize("damage", ["truncate", "alter"])
+def test_a_corrupt_tube_is_moved_aside_and_solved_again(cache, capsys, damage):
+    ds, key, _ = store.cached_solve(GAME, GRID, TIMES, directory=cache, progress=False)
+    path = store.path_of(key, cache)
+    if damage == "truncate":
+        path.write_bytes(path.read_bytes()[:1000])
+    else:
+        with h5py.File(path, "r+") as f:
+            f["value"][0, 2, 2, 2] = f["value"][0, 2, 2, 2] - 1.0
+    again, key2, hit = store.cached_solve(GAME, GRID, TIMES, directory=cache, progress=False)
+    assert key2 == key and not hit
+    np.testing.assert_array_equal(again["value"].values, ds["value"].values)
+    err = capsys.readouterr().err
+    assert str(path) in err and "solving again" in err and len(err.strip().splitlines()) == 1
+    aside = list(cache.glob(f".{key}.corrupt-*"))
+    assert len(aside) == 1 and store.entries(cache) == [path]
+    assert store.verify(cache) == [(key, None)]
+
+
+def test_rm_deletes_only_cache_entries(cache, tmp_path):
+    store.cached_solve(GAME, GRID, TIMES, directory=cache, progress=False)
+    outside = tmp_path / "x.nc"
+    outside.write_bytes(b"keep me")
+    for target in ("../x", str(outside), "x", "../" * 3 + "x.nc"):
+        assert main(["--cache-dir", str(cache), "rm", target]) == 2
+    assert outside.read_bytes() == b"keep me" and len(store.entries(cache)) == 1

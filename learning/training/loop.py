@@ -218,6 +218,7 @@ def _check_identity(algo: Training, ck: dict, ck_path: Path) -> None:
         theirs, what = ck["config"], "config"
     else:
         theirs, what = json.loads(ck.get(algo.identity) or "{}"), f"{algo.identity} config"
+    theirs = checkpoints.relocate(theirs, ck_path)  # a moved studies cache resumes too
     if theirs != mine:
         diff = [k for k in mine if theirs.get(k) != mine[k]]
         raise ConfigError(

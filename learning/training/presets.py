@@ -101,8 +101,23 @@ class PresetConfig:
         return json.loads(json.dumps(dataclasses.asdict(self)))
 
     @classmethod
-    def from_dict(cls, d: dict):
-        return cls(**d)
+    def from_dict(cls, d: dict, checkpoint=None):
+        """The config saved in a checkpoint file, made usable here: imports nothing it names
+        (evaders.registry.no_imports), runs on the CPU where it was trained on a GPU this
+        machine lacks, and finds the checkpoints it points to again after a studies cache
+        moved (checkpoints.relocate, relative to the file `checkpoint`)."""
+        import torch
+
+        from evaders.registry import no_imports
+        from learning.checkpoints import relocate
+
+        d = dict(d)
+        if str(d.get("device", "cpu")).startswith("cuda") and not torch.cuda.is_available():
+            d["device"] = "cpu"
+        if checkpoint is not None:
+            d = relocate(d, checkpoint)
+        with no_imports():
+            return cls(**d)
 
     @classmethod
     def preset_values(cls, name: str = "quick", **overrides) -> dict:

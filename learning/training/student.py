@@ -26,7 +26,7 @@ import torch
 from torch import Tensor
 
 from evaders.checks import ConfigError, check_choice, check_int, check_number
-from evaders.registry import check_evader
+from evaders.registry import check_evader, imports_allowed
 from learning import checkpoints
 from learning.agents.game import GamePursuer
 from learning.agents.learned import StudentPursuer, TeacherPursuer, student_net
@@ -101,6 +101,11 @@ class StudentConfig(presets.RunConfig):
                     f"latent_dim = {tcfg.net.latent_dim} ({self.teacher})"
                 )
             default_evader = tcfg.evader
+            if not self.evader and ":" in default_evader and imports_allowed():
+                raise ConfigError(
+                    f"{c}.evader: the teacher was trained against {default_evader!r}, a module "
+                    "its checkpoint names; name it yourself (evader / --evader) to import it"
+                )
         object.__setattr__(self, "evader", check_evader(c, self.evader or default_evader))
 
     @property
@@ -235,7 +240,7 @@ def load_student(path, field: str = "student") -> tuple[Student, StudentConfig]:
     """The network and its training config (which checks that its teacher still loads); for
     acting alone, agents.make("student", checkpoint=...) reads neither."""
     ck = checkpoints.load(path, "student", field)
-    cfg = StudentConfig.from_dict(ck["config"])
+    cfg = StudentConfig.from_dict(ck["config"], checkpoint=path)
     return student_net(ck, f"{field} = {str(path)!r}"), cfg
 
 

@@ -77,7 +77,7 @@ def load_teacher(path, field: str = "teacher") -> tuple[ActorCritic, TeacherConf
     """The network and its training config (validated: its evader must be known here)."""
     ck = checkpoints.load(path, "teacher", field)
     try:
-        cfg = TeacherConfig.from_dict(ck["config"])
+        cfg = TeacherConfig.from_dict(ck["config"], checkpoint=path)
     except (TypeError, ValueError) as e:
         raise ConfigError(f"{field} = {str(path)!r}: its config does not load ({e})") from None
     return teacher_policy(ck, f"{field} = {str(path)!r}"), cfg
