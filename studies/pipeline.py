@@ -10,9 +10,12 @@ JSON data, `out` the stage's own folder, `inputs` maps each name in `needs` to t
 stage it names. Its key hashes the function name, the config and the keys of what it needs, so
 a change anywhere upstream gives new keys downstream and nothing stale is reused. The folder is
 <root>/<kind>/<key> (kind: the name up to the first "/"); `stage.json` is written there, atomically,
-only when the function has returned, so a stage with that file is done and is skipped on the
-next run, and a stage killed half-way runs again (the training stages resume from their own
-checkpoints in the same folder).
+only when the function has returned, with a content hash of every file the stage wrote. A stage
+whose record is there and whose files still hash as recorded is done and is skipped on the next
+run; a stage killed half-way runs again (the training stages resume from their own checkpoints
+in the same folder); a stage whose files went missing or changed is moved aside (to
+<root>/<kind>/.<key>.broken-<time>) and runs again from scratch, with its dependents, and one
+line says why.
 
 Stages whose needs are done run at once, through any concurrent.futures-style executor: in this
 process (jobs=1), in local processes (jobs > 1, each with cpu_count // jobs torch and numba
@@ -112,6 +115,24 @@ def _descendants(by_name: dict[str, Stage]) -> dict[str, int]:
     return {n: len(below(n)) for n in by_name}
 
 
+def _above(by_name: dict[str, Stage], name: str) -> set[str]:
+    """Every stage `name` depends on, directly or not."""
+    out: set[str] = set()
+    todo = list(by_name[name].needs.values())
+    while todo:
+        n = todo.pop()
+        if n not in out:
+            out.add(n)
+            todo += by_name[n].needs.values()
+    return out
+
+
+def _below(by_name: dict[str, Stage], names) -> list[str]:
+    """Every stage that depends on one of `names`, directly or not."""
+    names = set(names)
+    return [n for n in by_name if n not in names and _above(by_name, n) & names]
+
+
 def folder(root: str | os.PathLike, stage: Stage, key: str) -> Path:
     return Path(root) / stage.kind / key
 
@@ -123,6 +144,42 @@ def read_record(path: Path) -> dict | None:
     except (OSError, ValueError):
         return None
     return rec if isinstance(rec, dict) and rec.get("format") == FORMAT else None
+
+
+def file_hash(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def output_hashes(path: Path) -> dict[str, str]:
+    """{relative path: sha256} of the files a stage left in its folder (not its record, nor
+    hidden temporaries)."""
+    return {
+        str(f.relative_to(path)): file_hash(f)
+        for f in sorted(path.rglob("*"))
+        if f.is_file() and f.name != "stage.json" and not f.name.startswith(".")
+    }
+
+
+def broken(path: Path, record: dict) -> str | None:
+    """Why a finished stage's outputs cannot be reused (None: they hash as recorded). A record
+    from before output hashes were kept is trusted."""
+    for name, digest in record.get("outputs", {}).items():
+        f = path / name
+        if not f.is_file():
+            return f"{name} is missing"
+        if file_hash(f) != digest:
+            return f"{name} changed since the stage wrote it"
+    return None
+
+
+def move_aside(path: Path) -> Path:
+    aside = path.with_name(f".{path.name}.broken-{time.strftime('%Y%m%dT%H%M%S')}")
+    os.replace(path, aside)
+    return aside
 
 
 def _numba_threads(n: int) -> None:
@@ -157,6 +214,7 @@ def execute(run: str, config: dict, out: str, inputs: dict, threads: int) -> dic
         "config": config,
         "inputs": inputs,
         "result": result if result is not None else {},
+        "outputs": output_hashes(path),
         "wall_s": time.perf_counter() - t0,
         "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
@@ -241,11 +299,23 @@ def run(
     dirs = {n: folder(root, s, key_of[n]) for n, s in by_name.items()}
     records: dict[str, dict] = {}
     total = len(stages)
+    redo: dict[str, str] = {}  # stage -> why its finished outputs cannot be reused
     for n in by_name:
         rec = read_record(dirs[n])
-        if rec is not None:
+        why = None if rec is None else broken(dirs[n], rec)
+        if why is not None:
+            redo[n] = why
+        elif rec is not None:
             records[n] = rec
-            say(f"[{len(records)}/{total}] {n}: cached ({dirs[n]})")
+    for n in _below(by_name, redo):  # what was computed from a broken stage is redone too
+        redo.setdefault(n, f"it depends on {', '.join(sorted(set(redo) & _above(by_name, n)))}")
+    for n, why in redo.items():
+        records.pop(n, None)
+        if dirs[n].exists():
+            aside = move_aside(dirs[n])
+            say(f"{n}: runs again: {why} (old folder kept as {aside.name})")
+    for i, n in enumerate(records, 1):
+        say(f"[{i}/{total}] {n}: cached ({dirs[n]})")
 
     pending = [n for n in by_name if n not in records]
     below = _descendants(by_name)

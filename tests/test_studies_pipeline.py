@@ -93,3 +93,29 @@ def test_processes_and_dask_give_the_inline_results(tmp_path):
     assert str(__import__("os").getpid()) not in dask_pids  # ran in the cluster's worker
     for name in inline:
         assert procs[name]["result"] == inline[name]["result"] == dask[name]["result"]
+
+
+@pytest.mark.parametrize("damage", ["delete", "alter", "truncate"])
+def test_a_broken_output_reruns_its_stage_and_what_depends_on_it(tmp_path, damage):
+    log, root = tmp_path / "log", tmp_path / "cache"
+    first = pipeline.run(diamond(log), root, say=quiet)
+    assert runs(log) == 4 and first["c"]["result"]["value"] == 1112
+    assert set(first["b/left"]["outputs"]) == {"value.txt"}
+    value = pipeline.Path(first["b/left"]["folder"]) / "value.txt"
+    if damage == "delete":
+        value.unlink()
+    elif damage == "alter":
+        value.write_text("13")
+    else:
+        value.write_bytes(value.read_bytes()[:1])
+    said = []
+    again = pipeline.run(diamond(log), root, say=said.append)
+    assert runs(log) == 6  # b/left and c ran again; a and b/right were reused
+    assert again["c"]["result"] == first["c"]["result"]
+    why = [line for line in said if "runs again" in line]
+    assert len(why) == 2 and why[0].startswith("b/left: runs again: value.txt")
+    assert why[1].startswith("c: runs again: it depends on b/left")
+    assert len(list((root / "b").glob(".*.broken-*"))) == 1  # kept for a look, out of the way
+    third = []
+    pipeline.run(diamond(log), root, say=third.append)
+    assert runs(log) == 6 and all("cached" in line for line in third)
