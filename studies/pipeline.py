@@ -7,8 +7,9 @@
 
 A stage is a function ``f(config, out, inputs) -> dict`` named as "module:function": `config` is
 JSON data, `out` the stage's own folder, `inputs` maps each name in `needs` to the folder of the
-stage it names. Its key hashes the function name, the config and the keys of what it needs, so
-a change anywhere upstream gives new keys downstream and nothing stale is reused. The folder is
+stage it names. Its key hashes the function name, the config, the version of the code it runs
+(code_version) and the keys of what it needs, so a change anywhere upstream gives new keys
+downstream and nothing stale is reused. The folder is
 <root>/<kind>/<key> (kind: the name up to the first "/"); `stage.json` is written there, atomically,
 only when the function has returned, with a content hash of every file the stage wrote. A stage
 whose record is there and whose files still hash as recorded is done and is skipped on the next
@@ -75,13 +76,24 @@ def keys(stages: Iterable[Stage]) -> dict[str, str]:
             raise PipelineError(f"stages form a cycle: {' -> '.join((*trail, name))}")
         s = by_name[name]
         needs = {k: key(v, (*trail, name)) for k, v in sorted(s.needs.items())}
-        blob = _canonical({"run": s.run, "config": s.config, "needs": needs})
+        item = {"run": s.run, "config": s.config, "needs": needs}
+        if version := code_version(s.run):
+            item["version"] = version
+        blob = _canonical(item)
         out[name] = hashlib.sha256(blob.encode()).hexdigest()[:16]
         return out[name]
 
     for name in by_name:
         key(name)
     return out
+
+
+def code_version(run: str) -> int:
+    """The version of the code a stage runs: VERSIONS[function] of its module (0 if none),
+    part of its key once above 0, so a change that moves a stage's numbers, with its version
+    bumped, reruns it and all that depends on it."""
+    module, _, name = run.partition(":")
+    return int(getattr(importlib.import_module(module), "VERSIONS", {}).get(name, 0))
 
 
 def _check(stages: Iterable[Stage]) -> dict[str, Stage]:

@@ -17,6 +17,22 @@ from learning.world.env import WorldConfig
 MARL_EVADER = "evader.pt"  # the file of the marl stage that evaders.make("marl") loads
 EVAL_FILE = "eval.nc"
 
+#: The version of the code each stage function runs, part of its stage key (studies.pipeline)
+#: once above 0. Bump a stage's number in the change that moves its numbers, so caches
+#: recompute it and what depends on it; tests/test_studies_matrix.py fails when the smoke
+#: results move while these stay (tests/golden/smoke.json holds the digests and versions).
+#: The tube's solve itself is versioned by hjreach.solver.FORMAT_VERSION, in hjreach's key.
+VERSIONS = {
+    "tube": 0,
+    "teacher": 0,
+    "marl": 0,
+    "student": 0,
+    "evaluate": 0,
+    "oracles": 0,
+    "finetune": 0,
+    "direct_ppo": 0,
+}
+
 
 def _evader_params(evader: str, config: dict, inputs: dict) -> dict:
     """Parameters of a registry evader: the game's solve parameters, or the MARL checkpoint."""
@@ -31,17 +47,15 @@ def tube(config: dict, out: Path, inputs: dict) -> dict:
     """Solve (or find in hjreach's cache) the value tube every game agent reads, before the
     stages that need it run in parallel and would each solve it."""
     from evaders.value_tube import GameSolveConfig, game_policy
+    from hjreach import store
 
     world = WorldConfig()
+    solve = GameSolveConfig(**config.get("game", {}))
     _, key = game_policy(
-        world.pursuer,
-        world.evader,
-        world.capture_radius,
-        world.horizon_s,
-        GameSolveConfig(**config.get("game", {})),
-        progress=False,
+        world.pursuer, world.evader, world.capture_radius, world.horizon_s, solve, progress=False
     )
-    return {"value_key": key}
+    content = store.load(key, solve.cache_dir).attrs["content_hash"]
+    return {"value_key": key, "content_hash": content}
 
 
 def teacher(config: dict, out: Path, inputs: dict) -> dict:

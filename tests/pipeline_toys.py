@@ -26,3 +26,6 @@ def threads(config: dict, out: Path, inputs: dict) -> dict:
     import torch
 
     return {"torch": torch.get_num_threads(), "numba": numba.get_num_threads()}
+
+
+VERSIONS: dict[str, int] = {}  # studies.pipeline.code_version reads it (tests bump "add")

@@ -4,13 +4,17 @@ study share one pipeline cache; a second run trains nothing; the tables agree wi
 from __future__ import annotations
 
 import csv
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
 import xarray as xr
 
-from studies import adaptation, direct_ppo, distillation, train_vs_test_matrix
+from studies import adaptation, direct_ppo, distillation, pipeline, train_vs_test_matrix
 from studies.plan import REFERENCES, TEST_EVADERS
+from tests import golden_digests
+from tests.golden_digests import data_digest
 
 
 def test_smoke_pipeline_end_to_end(tmp_path, monkeypatch, capsys):
@@ -23,6 +27,47 @@ def test_smoke_pipeline_end_to_end(tmp_path, monkeypatch, capsys):
     check_matrix_outputs(tmp_path)
     check_cached_rerun_and_distillation(tmp_path, args, capsys)
     check_adaptation_and_direct_ppo(tmp_path, args, capsys)
+    problems = golden_digests.compare(
+        cache_records(tmp_path / "cache"),
+        {"matrix": data_digest(tmp_path / "matrix" / "matrix.nc")},
+    )
+    assert not problems, "\n".join(problems)
+    check_a_moved_cache_serves_every_study(tmp_path, capsys)
+
+
+def cache_records(root: Path) -> dict:
+    """{kind/key: record (with its folder)} of every finished stage under a studies cache."""
+    out = {}
+    for f in sorted(root.glob("*/*/stage.json")):
+        rec = pipeline.read_record(f.parent)
+        out[f"{f.parent.parent.name}/{f.parent.name}"] = {**rec, "folder": str(f.parent)}
+    return out
+
+
+def check_a_moved_cache_serves_every_study(root, capsys):
+    """The cache copied elsewhere, the original gone: every study reuses it, and stages that
+    must run again (a student resumed, a finetuning run from scratch) find their teachers."""
+    moved = root / "elsewhere" / "cache"
+    shutil.copytree(root / "cache", moved)
+    shutil.move(root / "cache", root / "gone")
+    args = ["--preset", "smoke", "--cache", str(moved)]
+    student = next(
+        Path(r["folder"])
+        for r in cache_records(moved).values()
+        if r["run"].endswith(":student") and "teacher" in r["inputs"]
+    )
+    (student / "stage.json").unlink()  # resumes from its final checkpoint: old teacher path
+    for f in moved.glob("finetune/*/*"):
+        if f.name in ("stage.json", "checkpoint.pt"):
+            f.unlink()  # trains again from its moved student and teacher
+    studies = (train_vs_test_matrix, distillation, adaptation, direct_ppo)
+    for study in studies:
+        assert study.main([*args, "--out", str(root / "moved" / study.__name__)]) == 0
+    err = capsys.readouterr().err
+    started = [line.split("] ")[1] for line in err.splitlines() if line.endswith("started")]
+    assert len(started) == 1 + 3 and sum(s.startswith("finetune/") for s in started) == 3
+    problems = golden_digests.compare(cache_records(moved))
+    assert not problems, "\n".join(problems)
 
 
 def check_matrix_outputs(root):

@@ -119,3 +119,19 @@ def test_a_broken_output_reruns_its_stage_and_what_depends_on_it(tmp_path, damag
     third = []
     pipeline.run(diamond(log), root, say=third.append)
     assert runs(log) == 6 and all("cached" in line for line in third)
+
+
+def test_a_bumped_code_version_changes_the_key_of_its_stages_and_all_below(monkeypatch):
+    import tests.pipeline_toys as toys
+
+    plan = diamond("log") + [Stage("d", "tests.pipeline_toys:threads", {}, {"up": "c"})]
+    for s in plan[:4]:
+        object.__setattr__(s, "run", "tests.pipeline_toys:add")
+    before = pipeline.keys(plan)
+    monkeypatch.setitem(toys.VERSIONS, "add", 0)
+    assert pipeline.keys(plan) == before  # version 0: the keys of before versions existed
+    monkeypatch.setitem(toys.VERSIONS, "threads", 1)
+    bumped = pipeline.keys(plan)
+    assert [n for n in before if bumped[n] != before[n]] == ["d"]
+    monkeypatch.setitem(toys.VERSIONS, "add", 1)
+    assert all(pipeline.keys(plan)[n] != before[n] for n in before)
