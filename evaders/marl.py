@@ -13,6 +13,7 @@ torch.load(weights_only=True): loading never executes pickled code. Training is 
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -95,16 +96,21 @@ def save_actor(path: str | Path, actor: nn.Module, config: MarlActorConfig) -> N
         "config": json.dumps(asdict(config)),
         "state_dict": {k: v.detach().cpu().contiguous() for k, v in actor.state_dict().items()},
     }
-    tmp = path.with_name(path.name + ".tmp")
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     torch.save(blob, tmp)
     tmp.replace(path)
 
 
 def load_actor(path: str | Path, device: str | torch.device = "cpu"):
     """Read a checkpoint written by save_actor -> (actor module in eval mode, config)."""
-    blob = torch.load(Path(path), map_location=device, weights_only=True)
+    if not Path(path).is_file():
+        raise ConfigError(f"marl.checkpoint = {str(path)!r}: no such checkpoint file")
+    try:
+        blob = torch.load(Path(path), map_location=device, weights_only=True)
+    except Exception as e:  # truncated or foreign: say which file, not a pickle traceback
+        raise ConfigError(f"marl.checkpoint = {str(path)!r} is not readable: {e}") from None
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
-        raise ValueError(f"{path}: not a {FORMAT} checkpoint")
+        raise ConfigError(f"marl.checkpoint = {str(path)!r}: not a {FORMAT} checkpoint")
     config = MarlActorConfig(**json.loads(blob["config"]))
     actor = config.build().to(device)
     actor.load_state_dict(blob["state_dict"], strict=True)
@@ -119,6 +125,8 @@ class MarlEvader(Evader):
             raise ValueError("MarlEvader needs exactly one of checkpoint= or actor= (+ config=)")
         self.checkpoint = checkpoint
         self._actor, self._config = actor, config
+        if checkpoint is not None:
+            load_actor(checkpoint)  # a bad file fails here, before any episode runs
 
     def bind(self, spec: WorldSpec) -> None:
         super().bind(spec)

@@ -39,6 +39,11 @@ class Registry:
     def resolve(self, name: str) -> Callable[..., Any]:
         if ":" in name:
             module_name, _, attr = name.partition(":")
+            if not all(p.isidentifier() for p in module_name.split(".")) or not attr.isidentifier():
+                raise UnknownNameError(
+                    f"{self.kind} {name!r} is not 'package.module:ClassName' nor a known name "
+                    f"({', '.join(self.names())})"
+                )
             try:
                 module = importlib.import_module(module_name)
             except ImportError as e:

@@ -351,6 +351,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise ValueError(f"--seed {args.seed} must be >= 0")
         if args.out is not None and args.out.suffix != ".nc":
             raise ValueError(f"--out {args.out} must end in .nc")
+        named = {*args.pursuers, *args.evaders, *(("game",) if args.hji else ())}
+        for name in params:
+            if name not in named:
+                raise ValueError(
+                    f"--param {name}.{next(iter(params[name]))}: {name!r} is not among the "
+                    "pursuers or evaders evaluated"
+                )
         ds = evaluate(
             args.pursuers,
             args.evaders,

@@ -155,5 +155,11 @@ class RunConfig(PresetConfig):
 def check_device(owner: str, device: str) -> None:
     import torch
 
-    if device.startswith("cuda") and not torch.cuda.is_available():
+    try:
+        kind = torch.device(device).type
+    except (RuntimeError, TypeError):
+        kind = None
+    if kind not in ("cpu", "cuda"):
+        raise ConfigError(f"{owner}.device = {device!r} is not cpu, cuda or cuda:N")
+    if kind == "cuda" and not torch.cuda.is_available():
         raise ConfigError(f"{owner}.device = {device!r} but no CUDA device is available")
