@@ -1,10 +1,9 @@
 """The MARL evader: checkpoint round trip without pickled code, and its command buffer."""
 
-import pickle
-
 import pytest
 import torch
 
+from evaders.checks import ConfigError
 from evaders.marl import MarlActorConfig, MarlEvader, load_actor, save_actor
 from learning.world.env import PursuitEvasionEnv, WorldConfig
 
@@ -35,7 +34,7 @@ def test_loading_refuses_pickled_objects(tmp_path):
     actor, cfg = small_actor()
     path = tmp_path / "evil.pt"
     torch.save({"format": "hjpursuit.marl-actor/1", "config": "{}", "x": Payload()}, path)
-    with pytest.raises(pickle.UnpicklingError):
+    with pytest.raises(ConfigError, match="evil.pt' is not readable: Weights only load failed"):
         load_actor(path)
     torch.save({"format": "something-else"}, tmp_path / "other.pt")
     with pytest.raises(ValueError, match="not a hjpursuit.marl-actor/1 checkpoint"):

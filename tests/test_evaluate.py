@@ -129,3 +129,18 @@ def test_bad_labels_are_rejected():
     with pytest.raises(ValueError, match="unknown pursuer 'flash'"):
         evaluate(["flash"], ["random"], n_ic=2)
     assert not math.isnan(0.0)
+
+
+def test_a_world_handed_in_with_staggered_clocks_is_evaluated_from_a_common_start():
+    plain = evaluate(["pure-pursuit"], ["dubins"], 40)
+    staggered = evaluate(["pure-pursuit"], ["dubins"], 40, world=WorldConfig(stagger_start=True))
+    np.testing.assert_array_equal(plain.time_to_capture.values, staggered.time_to_capture.values)
+
+
+def test_a_missing_checkpoint_fails_before_any_pair_runs(tmp_path, capsys):
+    argv = ["--pursuers", "pure-pursuit,game", "--evaders", "random,marl", "--ics", "5"]
+    argv += ["--param", "marl.checkpoint=missing.pt", "--out", str(tmp_path / "e.nc")]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "missing.pt" in err and "pairs" not in err
+    assert not list(tmp_path.iterdir())

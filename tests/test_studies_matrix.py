@@ -11,15 +11,23 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from studies import adaptation, direct_ppo, distillation, pipeline, train_vs_test_matrix
+from studies import (
+    adaptation,
+    direct_ppo,
+    distillation,
+    latent_ablation,
+    pipeline,
+    train_vs_test_matrix,
+)
 from studies.plan import REFERENCES, TEST_EVADERS
 from tests import golden_digests
 from tests.golden_digests import data_digest
 
 
 def test_smoke_pipeline_end_to_end(tmp_path, monkeypatch, capsys):
-    """One test, so pytest-xdist runs the pipeline once: the matrix, its cached rerun, and the
-    distillation study on the same cache."""
+    """One test, so pytest-xdist runs the pipeline once: the matrix, its cached rerun, every
+    other study on the same cache, their numbers against the golden run's, and the cache
+    moved elsewhere."""
     monkeypatch.setenv("HJREACH_CACHE", str(tmp_path / "hjreach"))
     args = ["--preset", "smoke", "--cache", str(tmp_path / "cache")]
     assert train_vs_test_matrix.main([*args, "--out", str(tmp_path / "matrix")]) == 0
@@ -27,12 +35,21 @@ def test_smoke_pipeline_end_to_end(tmp_path, monkeypatch, capsys):
     check_matrix_outputs(tmp_path)
     check_cached_rerun_and_distillation(tmp_path, args, capsys)
     check_adaptation_and_direct_ppo(tmp_path, args, capsys)
+    ablation = [*ABLATION, "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "abl")]
+    assert latent_ablation.main(ablation) == 0
+    assert "| C2 |" in (tmp_path / "abl" / "claims.md").read_text()
+    capsys.readouterr()
     problems = golden_digests.compare(
         cache_records(tmp_path / "cache"),
         {"matrix": data_digest(tmp_path / "matrix" / "matrix.nc")},
     )
     assert not problems, "\n".join(problems)
     check_a_moved_cache_serves_every_study(tmp_path, capsys)
+
+
+# the latent ablation at smoke size: one seed, a few iterations of each run
+ABLATION = "--preset smoke --seeds 0 --iterations 4 --num-envs 32 --student-iterations 4 "
+ABLATION = (ABLATION + "--eval-every 2 --probe-ics 20 --ics 20").split()
 
 
 def cache_records(root: Path) -> dict:
@@ -63,9 +80,10 @@ def check_a_moved_cache_serves_every_study(root, capsys):
     studies = (train_vs_test_matrix, distillation, adaptation, direct_ppo)
     for study in studies:
         assert study.main([*args, "--out", str(root / "moved" / study.__name__)]) == 0
+    assert latent_ablation.main([*ABLATION, "--cache", str(moved), "--out", str(root / "a2")]) == 0
     err = capsys.readouterr().err
     started = [line.split("] ")[1] for line in err.splitlines() if line.endswith("started")]
-    assert len(started) == 1 + 3 and sum(s.startswith("finetune/") for s in started) == 3
+    assert len(started) == 1 + 3 and sum(s.startswith("finetune/") for s in started) == 3, err
     problems = golden_digests.compare(cache_records(moved))
     assert not problems, "\n".join(problems)
 
