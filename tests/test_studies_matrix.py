@@ -56,6 +56,8 @@ def cache_records(root: Path) -> dict:
     """{kind/key: record (with its folder)} of every finished stage under a studies cache."""
     out = {}
     for f in sorted(root.glob("*/*/stage.json")):
+        if f.parent.name.startswith("."):
+            continue  # a broken stage moved aside
         rec = pipeline.read_record(f.parent)
         out[f"{f.parent.parent.name}/{f.parent.name}"] = {**rec, "folder": str(f.parent)}
     return out
@@ -86,6 +88,40 @@ def check_a_moved_cache_serves_every_study(root, capsys):
     assert len(started) == 1 + 3 and sum(s.startswith("finetune/") for s in started) == 3, err
     problems = golden_digests.compare(cache_records(moved))
     assert not problems, "\n".join(problems)
+    check_broken_outputs_are_recomputed(root, moved, args, capsys)
+
+
+def check_broken_outputs_are_recomputed(root, cache, args, capsys):
+    """A truncated checkpoint, a deleted evaluation and an altered one: those stages and all
+    below them run again, each with a line saying why, to the same numbers."""
+    recs = cache_records(cache)
+    student = next(
+        k for k, r in recs.items()
+        if r["run"].endswith(":student") and r["config"]["values"]["mode"] == "partial"
+    )  # fmt: skip
+    reference = next(  # the scripted and game pursuers' evaluation
+        k for k, r in recs.items()
+        if r["run"].endswith(":evaluate")
+        and [p["label"] for p in r["config"]["pursuers"]] == list(REFERENCES)
+    )  # fmt: skip
+    oracle = next(k for k, r in recs.items() if r["run"].endswith(":oracles"))
+    ck = cache / student / "checkpoint.pt"
+    ck.write_bytes(ck.read_bytes()[:100])
+    (cache / reference / "eval.nc").unlink()
+    data = bytearray((cache / oracle / "eval.nc").read_bytes())
+    data[len(data) // 2] ^= 0xFF  # one flipped byte
+    (cache / oracle / "eval.nc").write_bytes(bytes(data))
+    assert train_vs_test_matrix.main([*args, "--out", str(root / "repaired")]) == 0
+    err = capsys.readouterr().err
+    why = [line for line in err.splitlines() if ": runs again: " in line]
+    assert any("checkpoint.pt changed" in w for w in why), why
+    assert any("eval.nc is missing" in w for w in why) and any("depends on" in w for w in why)
+    assert sum("eval.nc changed" in w for w in why) >= 1, why
+    problems = golden_digests.compare(cache_records(cache))
+    assert not problems, "\n".join(problems)
+    assert data_digest(root / "repaired" / "matrix.nc") == data_digest(
+        root / "matrix" / "matrix.nc"
+    )
 
 
 def check_matrix_outputs(root):
