@@ -1,0 +1,269 @@
+"""The world as Gymnasium and PettingZoo environments (optional: pip install -e ".[gym]").
+
+    import gymnasium, learning.gym
+    env = gymnasium.make("hjpursuit/Pursuit-v0", evader="dubins", sensing=True)
+    envs = gymnasium.make_vec("hjpursuit/Pursuit-v0", num_envs=4096)   # one batched torch world
+    pz = learning.gym.parallel_env(evader_features=("rel_pursuer", "time_to_go"))
+
+The pursuer learns against any registered evader (or "pkg.module:Class"). Its observation is
+one float32 vector: the true relative state's features (px/5, py/5, sin, cos), or with
+sensing the Kalman mean's, its log-variance and the detection flag (the partial student's
+input); then the time to go (T - t) / T; then, with privileged=True, the evader's next K
+states (the lookahead teacher's input). Its action is the command [v, w] within the SPEC
+bounds; its reward the world's (-0.2 d^2 per step, +20 on capture). An episode terminates on
+capture and is truncated at the time limit.
+
+The vector env is one PursuitEvasionEnv of num_envs environments: no Python loop over them.
+It resets finished environments in the same step (Gymnasium's SAME_STEP autoreset) and keeps
+each episode's last observation in infos["final_obs"] (masked by infos["_final_obs"]).
+These are thin views: the numbers are the world's (learning.world).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium
+import numpy as np
+import torch
+from gymnasium import spaces
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+from pettingzoo import ParallelEnv
+
+from evaders.base import Evader
+from evaders.marl import MarlActorConfig
+from learning.training.marl import MarlConfig
+from learning.world.env import PursuitEvasionEnv, WorldConfig
+from learning.world.features import future_features, rel_features, student_obs
+from learning.world.sensing import SensingConfig, camera
+
+ID = "hjpursuit/Pursuit-v0"
+
+
+def sensing_of(sensing) -> SensingConfig | None:
+    """None/False: true state; True: the SPEC camera and filter; a number: that field of view
+    [rad]; or a SensingConfig."""
+    if sensing is None or sensing is False:
+        return None
+    if sensing is True:
+        return SensingConfig()
+    if isinstance(sensing, SensingConfig):
+        return sensing
+    if isinstance(sensing, int | float):
+        return camera(float(sensing))
+    raise TypeError(f"sensing = {sensing!r}: None, True, a field of view [rad] or SensingConfig")
+
+
+class PursuerView:
+    """The pursuer's observation vector and spaces for a world config and sensing."""
+
+    def __init__(self, world: WorldConfig, sensing: SensingConfig | None, privileged: bool):
+        self.world, self.sensing, self.privileged = world, sensing, privileged
+        base = 4 if sensing is None else 8
+        self.dim = base + 1 + (4 * world.future_steps if privileged else 0)
+        self.observation_space = spaces.Box(-np.inf, np.inf, (self.dim,), np.float32)
+        lim = world.pursuer
+        lo, hi = np.array([lim.v[0], lim.w[0]]), np.array([lim.v[1], lim.w[1]])
+        self.action_space = spaces.Box(lo.astype(np.float32), hi.astype(np.float32))
+
+    def features(self, obs) -> torch.Tensor:
+        x = rel_features(obs.rel) if self.sensing is None else student_obs("partial", obs)
+        parts = [x.float(), (obs.time_to_go / self.world.horizon_s).unsqueeze(-1).float()]
+        if self.privileged:
+            parts.append(future_features(obs.future).float())
+        return torch.cat(parts, -1)
+
+
+def _world(num_envs: int, seed: int, privileged: bool, world: dict | None) -> WorldConfig:
+    kw = {"future_steps": 8 if privileged else 0, **(world or {})}
+    if privileged and kw["future_steps"] < 1:
+        raise ValueError("privileged=True needs world future_steps >= 1")
+    return WorldConfig(num_envs=num_envs, seed=seed, auto_reset=False, **kw)
+
+
+class _Batch:
+    """What the single and the vector env share: the world, its view and the reset of the
+    environments that finished."""
+
+    def __init__(self, n, evader, sensing, privileged, world, evader_params):
+        self.n, self.evader, self.privileged = n, evader, privileged
+        self.sensing = sensing_of(sensing)
+        self.world_overrides, self.evader_params = dict(world or {}), dict(evader_params)
+        self.view = PursuerView(_world(n, 0, privileged, world), self.sensing, privileged)
+        self.env = None
+
+    def start(self, seed: int) -> np.ndarray:
+        cfg = _world(self.n, seed, self.privileged, self.world_overrides)
+        ev = self.evader if isinstance(self.evader, str) else self.evader()
+        self.env = PursuitEvasionEnv(cfg, ev, sensing=self.sensing, **self.evader_params)
+        return self.view.features(self.env.reset()).numpy()
+
+    def step(self, action, autoreset: bool = True):
+        """One world step -> (obs, reward, terminated, truncated, ended rows, their final obs);
+        with autoreset the finished environments are reset (their obs the new episode's
+        first), else they stand still at their last observation."""
+        a = torch.as_tensor(np.asarray(action), dtype=self.env.dtype).reshape(self.n, 2)
+        with torch.inference_mode():
+            obs, reward, done, info = self.env.step(a)
+            captured = info["captured"].numpy().copy()
+            truncated = info["truncated"].numpy() & ~captured
+            reward = reward.numpy().copy()
+            ended, final = None, None
+            if autoreset and bool(done.any()):
+                ended = done.nonzero().squeeze(1)
+                final = self.view.features(_rows(obs, ended)).numpy()
+                obs = self.env.reset(ended)
+            out = self.view.features(obs).numpy()
+        return out, reward, captured, truncated, ended, final
+
+
+def _rows(obs, idx):
+    """The observation of some environments only."""
+    pick = lambda x: None if x is None else x[idx]  # noqa: E731
+    return type(obs)(*(pick(getattr(obs, k)) for k in type(obs).__slots__))
+
+
+class PursuitEnv(gymnasium.Env):
+    """One pursuer against one evader (see the module docstring)."""
+
+    metadata = {"render_modes": []}
+
+    def __init__(self, evader: str = "random", sensing=None, privileged: bool = False,
+                 world: dict | None = None, **evader_params):  # fmt: skip
+        self._b = _Batch(1, evader, sensing, privileged, world, evader_params)
+        self.observation_space = self._b.view.observation_space
+        self.action_space = self._b.view.action_space
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        obs = self._b.start(int(self.np_random.integers(2**31)))
+        return obs[0], {}
+
+    def step(self, action):
+        if self._b.env is None or bool(self._b.env.done.all()):
+            raise RuntimeError("call reset() first: the episode has ended")
+        obs, r, term, trunc, *_ = self._b.step(action, autoreset=False)
+        return obs[0], float(r[0]), bool(term[0]), bool(trunc[0]), {}
+
+
+class PursuitVectorEnv(VectorEnv):
+    """num_envs pursuers in one batched world, reset in the same step (SAME_STEP)."""
+
+    metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 4096, evader: str = "random", sensing=None,
+                 privileged: bool = False, world: dict | None = None, **evader_params):  # fmt: skip
+        self.num_envs = num_envs
+        self._b = _Batch(num_envs, evader, sensing, privileged, world, evader_params)
+        self.single_observation_space = self._b.view.observation_space
+        self.single_action_space = self._b.view.action_space
+        self.observation_space = batch_space(self.single_observation_space, num_envs)
+        self.action_space = batch_space(self.single_action_space, num_envs)
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        return self._b.start(int(self.np_random.integers(2**31))), {}
+
+    def step(self, actions):
+        obs, r, term, trunc, ended, final = self._b.step(actions)
+        infos: dict[str, Any] = {}
+        if ended is not None:
+            rows = ended.numpy()
+            infos["final_obs"] = np.full(self.num_envs, None, dtype=object)
+            infos["final_obs"][rows] = list(final)
+            infos["_final_obs"] = np.zeros(self.num_envs, bool)
+            infos["_final_obs"][rows] = True
+        return obs, r, term, trunc, infos
+
+
+gymnasium.register(ID, entry_point=PursuitEnv, vector_entry_point=PursuitVectorEnv)
+
+
+# ---------------------------------------------------------------- PettingZoo
+class _Puppet(Evader):
+    """An evader whose command is set from outside every step (PettingZoo's "evader")."""
+
+    reactive = True
+
+    def bind(self, spec) -> None:
+        super().bind(spec)
+        self.command = torch.zeros(spec.num_envs, 2, device=spec.device, dtype=spec.dtype)
+
+    def reset(self, ids=None) -> None:
+        pass
+
+    def act(self, obs):
+        return self.command
+
+    def plan(self, obs, n: int):
+        return self.command.unsqueeze(1).expand(-1, n, -1)
+
+
+def parallel_env(**kwargs):
+    """PettingZoo's naming: the two-agent ParallelEnv (PursuitParallelEnv)."""
+    return PursuitParallelEnv(**kwargs)
+
+
+class PursuitParallelEnv(ParallelEnv):
+    """Agents "pursuer" and "evader", both acting from outside, in one world (num_envs = 1).
+    The pursuer's observation, action and reward are the Gymnasium env's; the evader sees
+    the MARL evader's features (evaders.marl) and is rewarded as the MARL evader is
+    (+0.4 d^2 per step, -16 on capture)."""
+
+    metadata = {"name": "hjpursuit_pursuit_v0", "render_modes": []}
+    possible_agents = ["pursuer", "evader"]
+
+    def __init__(self, sensing=None, world: dict | None = None,
+                 evader_features=("rel_pursuer", "time_to_go")):  # fmt: skip
+        self._features = MarlActorConfig(features=tuple(evader_features))
+        self._reward = (MarlConfig.distance_reward, MarlConfig.capture_penalty)
+        self._b = _Batch(1, _Puppet, sensing, False, world, {})
+        lim = self._b.view.world.evader
+        self._spaces = {
+            "pursuer": (self._b.view.observation_space, self._b.view.action_space),
+            "evader": (
+                spaces.Box(-np.inf, np.inf, (self._features.obs_dim,), np.float32),
+                spaces.Box(
+                    np.array([lim.v[0], lim.w[0]], np.float32),
+                    np.array([lim.v[1], lim.w[1]], np.float32),
+                ),  # fmt: skip
+            ),
+        }
+        self.agents = []
+        self._rng = np.random.default_rng()
+
+    def observation_space(self, agent):
+        return self._spaces[agent][0]
+
+    def action_space(self, agent):
+        return self._spaces[agent][1]
+
+    def _evader_obs(self) -> np.ndarray:
+        return self._features.features_of(self._b.env.evader_obs()).float().numpy()[0]
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._rng = np.random.default_rng(seed)
+        p = self._b.start(int(self._rng.integers(2**31)))
+        self.agents = list(self.possible_agents)
+        obs = {"pursuer": p[0], "evader": self._evader_obs()}
+        return obs, {a: {} for a in self.agents}
+
+    def step(self, actions: dict):
+        env = self._b.env
+        env.evader.command.copy_(torch.as_tensor(np.asarray(actions["evader"])).reshape(1, 2))
+        p, r, term, trunc, *_ = self._b.step(actions["pursuer"], autoreset=False)
+        d2 = float(env.distance2[0])
+        k, penalty = self._reward
+        rewards = {"pursuer": float(r[0]), "evader": k * d2 - penalty * float(term[0])}
+        obs = {"pursuer": p[0], "evader": self._evader_obs()}
+        terms = {a: bool(term[0]) for a in self.agents}
+        truncs = {a: bool(trunc[0]) for a in self.agents}
+        infos = {a: {} for a in self.agents}
+        if term[0] or trunc[0]:
+            self.agents = []
+        return obs, rewards, terms, truncs, infos
+
+
+__all__ = ["ID", "PursuitEnv", "PursuitParallelEnv", "PursuitVectorEnv", "parallel_env"]
