@@ -12,6 +12,7 @@ torch.load(weights_only=True): loading never executes pickled code. Training is 
 
 from __future__ import annotations
 
+import io
 import json
 import os
 from dataclasses import asdict, dataclass
@@ -96,8 +97,10 @@ def save_actor(path: str | Path, actor: nn.Module, config: MarlActorConfig) -> N
         "config": json.dumps(asdict(config)),
         "state_dict": {k: v.detach().cpu().contiguous() for k, v in actor.state_dict().items()},
     }
+    buf = io.BytesIO()  # saved in memory first: the bytes do not depend on a temporary name
+    torch.save(blob, buf)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    torch.save(blob, tmp)
+    tmp.write_bytes(buf.getvalue())
     tmp.replace(path)
 
 

@@ -69,6 +69,15 @@ def build_solve(args):
     shape = _ints(args.shape) if args.shape else default.shape
     lo = _floats(args.lo) if args.lo else default.lo
     hi = _floats(args.hi) if args.hi else default.hi
+    for flag, given, got in (("--shape", args.shape, shape), ("--lo", args.lo, lo),
+                             ("--hi", args.hi, hi)):  # fmt: skip
+        if len(got) != len(default.shape):
+            raise ValueError(
+                f"{flag} {given!r} needs {len(default.shape)} values, one per dimension "
+                f"({', '.join(default.names)})"
+            )
+    if min(shape) < 3:
+        raise ValueError(f"--shape {args.shape!r}: every dimension needs at least 3 points")
     grid = Grid(lo, hi, shape, default.periodic, default.names, default.boundary)
     if not args.horizon > 0:
         raise ValueError(f"--horizon must be > 0, got {args.horizon}")

@@ -246,7 +246,7 @@ def system_from_config(config: dict) -> ControlAffineGame:
     unknown = sorted(set(params) - known)
     if unknown:
         raise ValueError(
-            f"unknown parameter(s) {', '.join(unknown)} for system {name!r}; "
+            f"unknown parameter(s) {', '.join(map(repr, unknown))} for system {name!r}; "
             f"known: {', '.join(sorted(known))}"
         )
     return cls(**params)

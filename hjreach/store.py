@@ -112,8 +112,11 @@ def cached_solve(
         try:
             return load(key, directory), key, True
         except CacheError as exc:  # derived data: keep the bad file for a look, solve again
-            aside = move_aside(path)
-            sys.stderr.write(f"hjreach: {exc}; moved to {aside.name}, solving again\n")
+            try:
+                aside = move_aside(path).name
+            except OSError:  # another process moved it first
+                aside = "(moved by another process)"
+            sys.stderr.write(f"hjreach: {exc}; moved to {aside}, solving again\n")
     ds = solve(game, grid, times, target, settings, progress=progress)
     save(ds, directory)
     return load(key, directory), key, False
@@ -121,7 +124,8 @@ def cached_solve(
 
 def move_aside(path: Path) -> Path:
     """Rename a broken cache file out of the cache's way (kept beside it, never loaded)."""
-    aside = path.with_name(f".{path.stem}.corrupt-{time.strftime('%Y%m%dT%H%M%S')}")
+    stamp = f"{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}"
+    aside = path.with_name(f".{path.stem}.corrupt-{stamp}")
     os.replace(path, aside)
     return aside
 

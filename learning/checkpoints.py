@@ -7,6 +7,7 @@ containers are unpickled, never arbitrary code; the config travels as a JSON str
 
 from __future__ import annotations
 
+import io
 import json
 import os
 from pathlib import Path
@@ -27,14 +28,25 @@ def save(path: str | os.PathLike, kind: str, config: dict, **state: Any) -> Path
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     payload = {"format": FORMAT, "kind": kind, "config": json.dumps(config), **state}
+    write_bytes_atomic(path, to_bytes(payload))
+    return path
+
+
+def to_bytes(obj) -> bytes:
+    """torch.save into memory: the bytes depend on the data only, not on a file name."""
+    buf = io.BytesIO()
+    torch.save(obj, buf)
+    return buf.getvalue()
+
+
+def write_bytes_atomic(path: Path, data: bytes) -> None:
+    """A temporary file in the same folder, then a rename: a kill leaves the old file."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
-        torch.save(payload, tmp)
+        tmp.write_bytes(data)
         os.replace(tmp, path)
     finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+        tmp.unlink(missing_ok=True)
 
 
 def load(path: str | os.PathLike, kind: str | None = None, field: str = "checkpoint") -> dict:
@@ -69,6 +81,9 @@ def relocate(config, anchor: str | os.PathLike):
     if isinstance(config, list):
         return [relocate(v, anchor) for v in config]
     if isinstance(config, str) and config.endswith(".pt") and not Path(config).exists():
-        moved = Path(anchor).absolute().parents[2].joinpath(*Path(config).parts[-3:])
+        roots, parts = Path(anchor).absolute().parents, Path(config).parts
+        if len(roots) < 3 or len(parts) < 3:
+            return config  # not a <root>/<kind>/<key>/<file> pair
+        moved = roots[2].joinpath(*parts[-3:])
         return str(moved) if moved.exists() else config
     return config

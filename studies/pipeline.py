@@ -189,7 +189,8 @@ def broken(path: Path, record: dict) -> str | None:
 
 
 def move_aside(path: Path) -> Path:
-    aside = path.with_name(f".{path.name}.broken-{time.strftime('%Y%m%dT%H%M%S')}")
+    stamp = f"{time.strftime('%Y%m%dT%H%M%S')}-{os.getpid()}-{time.monotonic_ns() % 10**6}"
+    aside = path.with_name(f".{path.name}.broken-{stamp}")
     os.replace(path, aside)
     return aside
 
@@ -319,8 +320,12 @@ def run(
             redo[n] = why
         elif rec is not None:
             records[n] = rec
-    for n in _below(by_name, redo):  # what was computed from a broken stage is redone too
-        redo.setdefault(n, f"it depends on {', '.join(sorted(set(redo) & _above(by_name, n)))}")
+    # what was computed from a stage that runs again (broken, or its record gone while what
+    # depends on it stayed) is redone too
+    rerun = set(redo) | {n for n in by_name if n not in records}
+    for n in _below(by_name, rerun):
+        if n in records or n in redo:
+            redo.setdefault(n, f"it depends on {', '.join(sorted(rerun & _above(by_name, n)))}")
     for n, why in redo.items():
         records.pop(n, None)
         if dirs[n].exists():

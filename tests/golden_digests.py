@@ -58,8 +58,9 @@ def measured(records: dict) -> dict:
     return {n: {"version": version(r), "digest": stage_digest(r)} for n, r in records.items()}
 
 
-def compare(records: dict, extra: dict | None = None) -> list[str]:
-    """What differs from the golden run, each with what to do about it; [] if nothing."""
+def compare(records: dict, extra: dict | None = None, complete: bool = False) -> list[str]:
+    """What differs from the golden run, each with what to do about it; [] if nothing.
+    complete: the records are a whole golden run, so a golden stage missing is reported."""
     now = {"stages": measured(records), **(extra or {})}
     if os.environ.get("HJPURSUIT_UPDATE_GOLDEN"):
         GOLDEN.parent.mkdir(exist_ok=True)
@@ -81,6 +82,9 @@ def compare(records: dict, extra: dict | None = None) -> list[str]:
             )
         elif m["digest"] != g["digest"]:
             problems.append(f"{n}: version bumped; refresh the golden file")
+    if complete:
+        for n in sorted(set(golden["stages"]) - set(now["stages"])):
+            problems.append(f"{n}: in {GOLDEN.name} but not run; refresh it if it is gone")
     for k, v in (extra or {}).items():
         if golden.get(k) != v:
             problems.append(f"{k}: {v} differs from the golden run's {golden.get(k)}")

@@ -8,6 +8,7 @@ import contextlib
 import io
 import math
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -147,8 +148,14 @@ def named(err: str, token: str) -> bool:
     """The message names the bad value: as typed, as the number it parses to, or (a list or
     NAME=VALUE) the bad piece of it."""
     pieces = [p for p in token.replace("=", ",").split(",") if p]
-    if token in err or any(f"'{p}'" in err or f" {p}" in err for p in pieces):
+    quoted = (f"'{p}'" for p in [token, *pieces])
+    if any(q in err for q in quoted) or any(f"= {p}" in err or f"={p}" in err for p in pieces):
         return True
+    if len(token) >= 4 and token in err:  # long enough not to match by chance
+        return True
+    numbers = [p for p in pieces if re.fullmatch(r"-?\d+(\.\d*)?", p)]
+    if numbers and all(re.search(rf"(?<![\w.]){re.escape(p)}(?![\w.])", err) for p in numbers):
+        return True  # a list of numbers, each named
     with contextlib.suppress(ValueError):
         x = float(token)
         return any(f in err for f in (f"{x:g}", repr(x), str(int(x)) if x.is_integer() else "?"))

@@ -12,7 +12,7 @@ from evaders.checks import ConfigError
 from learning import agents, checkpoints
 from learning.eval.evaluate import evaluate
 from learning.training.finetune import FinetuneConfig, finetune
-from learning.training.marl import MarlConfig
+from learning.training.marl import MarlConfig, MarlRun
 from learning.training.student import StudentConfig, load_student
 from learning.training.student import train as train_student
 from learning.training.teacher import TeacherConfig, load_teacher
@@ -78,7 +78,7 @@ def test_opening_a_checkpoint_imports_nothing_it_names(trained, tmp_path, monkey
     load_student(s)
     agents.make("teacher", checkpoint=t)
     agents.make("student", checkpoint=s)
-    MarlConfig.from_preset("smoke", pursuer=str(t))
+    MarlRun(MarlConfig.from_preset("smoke", pursuer=str(t)), tmp_path / "marl")
     FinetuneConfig.from_preset("smoke", student=str(s))
     # a student that would inherit the teacher's plugin evader asks for it by name
     with pytest.raises(ConfigError, match=f"against {PLUGIN!r}.*name it yourself"):

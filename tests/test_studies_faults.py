@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import os
 import random
+import shutil
 import signal
 import subprocess
 import sys
@@ -36,7 +37,7 @@ def test_the_smoke_main_job_killed_six_times_ends_as_an_uninterrupted_run(tmp_pa
     cmd += ["--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "out")]
     rng = random.Random(0)
     kills, t0 = [], time.monotonic()
-    while len(kills) < KILLS and time.monotonic() - t0 < 600:
+    while len(kills) < KILLS and time.monotonic() - t0 < 900:
         log = tmp_path / f"run{len(kills)}.log"
         with open(log, "w") as err:
             p = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.DEVNULL, stderr=err,
@@ -46,8 +47,9 @@ def test_the_smoke_main_job_killed_six_times_ends_as_an_uninterrupted_run(tmp_pa
             while p.poll() is None and started(log) < want:
                 time.sleep(0.05)
             time.sleep(rng.uniform(0.2, 3.0))
-            if p.poll() is not None:
-                break  # it finished first: nothing left to interrupt
+            if p.poll() is not None:  # it finished first: start over from nothing
+                shutil.rmtree(tmp_path / "cache")
+                continue
             os.killpg(p.pid, signal.SIGKILL)
             p.wait()
             kills.append(log.read_text().splitlines()[-1])
@@ -59,6 +61,15 @@ def test_the_smoke_main_job_killed_six_times_ends_as_an_uninterrupted_run(tmp_pa
     records = cache_records(tmp_path / "cache")
     problems = golden_digests.compare(records, {"matrix": matrix})
     assert not problems, "\n".join(problems)
+
+
+def _processing_counts(dask_scheduler) -> dict:
+    """How many times the scheduler sent each task to a worker."""
+    counts: dict = {}
+    for entry in dask_scheduler.transition_log:
+        if entry[2] == "processing":
+            counts[str(entry[0])] = counts.get(str(entry[0]), 0) + 1
+    return counts
 
 
 def test_a_dask_worker_killed_in_a_stage_has_it_run_again(tmp_path, monkeypatch):
@@ -96,6 +107,8 @@ def test_a_dask_worker_killed_in_a_stage_has_it_run_again(tmp_path, monkeypatch)
             plan.all(), tmp_path / "cache", jobs=2, scheduler=cluster.scheduler_address, say=say
         )
         watcher.join(timeout=60)
+        ran = client.run_on_scheduler(_processing_counts)
     assert killed and victim in records
+    assert max(ran.values()) == 2 and sorted(ran.values()).count(2) == 1, ran  # the victim
     problems = golden_digests.compare(cache_records(tmp_path / "cache"))
     assert not problems, "\n".join(problems)

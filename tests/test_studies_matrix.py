@@ -39,10 +39,8 @@ def test_smoke_pipeline_end_to_end(tmp_path, monkeypatch, capsys):
     assert latent_ablation.main(ablation) == 0
     assert "| C2 |" in (tmp_path / "abl" / "claims.md").read_text()
     capsys.readouterr()
-    problems = golden_digests.compare(
-        cache_records(tmp_path / "cache"),
-        {"matrix": data_digest(tmp_path / "matrix" / "matrix.nc")},
-    )
+    matrix = {"matrix": data_digest(tmp_path / "matrix" / "matrix.nc")}
+    problems = golden_digests.compare(cache_records(tmp_path / "cache"), matrix, complete=True)
     assert not problems, "\n".join(problems)
     check_a_moved_cache_serves_every_study(tmp_path, capsys)
 
@@ -85,7 +83,13 @@ def check_a_moved_cache_serves_every_study(root, capsys):
     assert latent_ablation.main([*ABLATION, "--cache", str(moved), "--out", str(root / "a2")]) == 0
     err = capsys.readouterr().err
     started = [line.split("] ")[1] for line in err.splitlines() if line.endswith("started")]
-    assert len(started) == 1 + 3 and sum(s.startswith("finetune/") for s in started) == 3, err
+    # the student, what was computed from it, and the three finetuning runs
+    name = next(line.split(":")[0] for line in started if line.startswith("student/"))
+    below = [line.split(": runs again: it depends on")[0] for line in err.splitlines()
+             if f"depends on {name}" in line]  # fmt: skip
+    finetunes = {s.split(":")[0] for s in started if s.startswith("finetune/")}
+    assert below and len(finetunes) == 3, err
+    assert {s.split(":")[0] for s in started} == {name, *below, *finetunes}, err
     problems = golden_digests.compare(cache_records(moved))
     assert not problems, "\n".join(problems)
     check_broken_outputs_are_recomputed(root, moved, args, capsys)

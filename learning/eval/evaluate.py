@@ -350,13 +350,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.seed < 0:
             raise ValueError(f"--seed {args.seed} must be >= 0")
         if args.out is not None and args.out.suffix != ".nc":
-            raise ValueError(f"--out {args.out} must end in .nc")
+            raise ValueError(f"--out {str(args.out)!r} must end in .nc")
         named = {*args.pursuers, *args.evaders, *(("game",) if args.hji else ())}
         for name in params:
             if name not in named:
+                key = f"{name}.{next(iter(params[name]))}"
                 raise ValueError(
-                    f"--param {name}.{next(iter(params[name]))}: {name!r} is not among the "
-                    "pursuers or evaders evaluated"
+                    f"--param {key!r}: {name!r} is not among the pursuers or evaders evaluated"
                 )
         ds = evaluate(
             args.pursuers,

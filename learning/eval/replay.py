@@ -241,7 +241,7 @@ def main(argv=None) -> int:
         params.setdefault(name, {})[key] = value
     try:
         if args.out.suffix.lower() not in (".png", ".gif"):
-            raise ValueError(f"--out {args.out} must end in .png or .gif")
+            raise ValueError(f"--out {str(args.out)!r} must end in .png or .gif")
         if not 0 <= args.ic < args.ics:
             raise ValueError(f"--ic {args.ic} is outside [0, {args.ics - 1}] (--ics {args.ics})")
         if args.every <= 0:

@@ -13,7 +13,8 @@ An algorithm is a `Training`: what its checkpoint holds, how a segment starts, o
     rows: iteration, env_steps, [data_minutes], wall_s, <the iteration's numbers>, [eval_...]
 
 A run stops after `iterations`, or once `max_minutes` of wall-clock have passed; the last
-checkpoint is then marked final and re-running returns it untouched.
+row is then evaluated (eval_every > 0), the last checkpoint is marked final, and re-running
+returns it untouched.
 """
 
 from __future__ import annotations

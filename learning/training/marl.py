@@ -39,6 +39,7 @@ from torch import Tensor, nn
 from evaders.base import EvaderObs, WorldSpec
 from evaders.checks import ConfigError, check_int, check_number
 from evaders.marl import MarlActorConfig, MarlEvader, save_actor
+from evaders.registry import no_imports
 from learning.agents.learned import TeacherPursuer
 from learning.agents.networks import EmpiricalNormalization, mlp
 from learning.cli import training_cli
@@ -231,7 +232,8 @@ class MarlRun(loop.Training):
         self.ev_path = out / "evader.pt"
         teacher, tcfg = load_teacher(cfg.pursuer, "MarlConfig.pursuer")
         self.teacher = teacher.to(self.dev)
-        self.tcfg = dataclasses.replace(tcfg, device=cfg.device)
+        with no_imports():  # the teacher's evader is never played here
+            self.tcfg = dataclasses.replace(tcfg, device=cfg.device)
         with torch.random.fork_rng(devices=[]):  # the initial weights come from the seed alone
             torch.manual_seed(cfg.seed)
             self.model = MarlActorCritic(cfg.actor, cfg.critic_hidden, cfg.init_std).to(self.dev)
