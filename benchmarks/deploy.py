@@ -62,7 +62,8 @@ def main(argv=None) -> int:
 
     eager = Controller.load(ck)
     eager.reset((3.0, 0.0, 0.0))
-    scripted = _ScriptedController(ck, torch.jit.load(str(export(ck, "torchscript", tmp / "s.pt"))))
+    scripted = Controller.load(ck)  # the same filter, the exported TorchScript network
+    scripted.net = torch.jit.load(str(export(ck, "torchscript", tmp / "s.pt")))
     scripted.reset((3.0, 0.0, 0.0))
     options = onnxruntime.SessionOptions()
     options.intra_op_num_threads = options.inter_op_num_threads = 1
@@ -93,33 +94,6 @@ def main(argv=None) -> int:
     write("deploy", rows, "\n".join(lines) + "\n", args.out)
     print("\n".join(lines))
     return 0
-
-
-class _ScriptedController:
-    """The controller's filter (torch) and the exported TorchScript network."""
-
-    def __init__(self, checkpoint, ts):
-        from learning.deploy.controller import Controller
-
-        self.base, self.ts = Controller.load(checkpoint), ts
-
-    def reset(self, initial=None):
-        self.base.reset(initial)
-        self.hidden = self.base.student.init_hidden(1)
-        self.prev, self.applied = torch.zeros(1, 2), None
-
-    @torch.no_grad()
-    def step(self, detection):
-        kf = self.base.kf
-        if self.applied is not None:
-            u = torch.stack((self.applied[:, 0], torch.zeros(1), self.applied[:, 1]))
-            y = torch.tensor(detection if detection is not None else (0.0, 0.0, 0.0))
-            self.seen = torch.tensor([[float(detection is not None)]])
-            kf.step(u, y.view(3, 1).float(), self.seen[:, 0].bool())
-        seen = getattr(self, "seen", torch.zeros(1, 1))
-        self.applied, self.prev, *self.hidden = self.ts(kf.mean, kf.var, seen, self.prev,
-                                                        *self.hidden)  # fmt: skip
-        return tuple(self.applied[0].tolist())
 
 
 if __name__ == "__main__":

@@ -19,6 +19,12 @@ class UnknownNameError(ValueError):
     """An unregistered name was asked for."""
 
 
+def is_plugin_name(name: str) -> bool:
+    """The form of "package.module:ClassName" (nothing imported)."""
+    module, _, attr = name.partition(":")
+    return all(p.isidentifier() for p in module.split(".")) and attr.isidentifier()
+
+
 class Registry:
     def __init__(self, kind: str):
         self.kind = kind
@@ -39,7 +45,7 @@ class Registry:
     def resolve(self, name: str) -> Callable[..., Any]:
         if ":" in name:
             module_name, _, attr = name.partition(":")
-            if not all(p.isidentifier() for p in module_name.split(".")) or not attr.isidentifier():
+            if not is_plugin_name(name):
                 raise UnknownNameError(
                     f"{self.kind} {name!r} is not 'package.module:ClassName' nor a known name "
                     f"({', '.join(self.names())})"
@@ -106,10 +112,8 @@ def imports_allowed() -> bool:
 def check_evader(owner: str, name: str) -> str:
     """A config's evader field: a registered name or an importable "pkg.module:Class" (only
     its form is checked under no_imports)."""
-    if ":" in name and not imports_allowed():
-        module, _, attr = name.partition(":")
-        if module and attr.isidentifier():
-            return name
+    if ":" in name and not imports_allowed() and is_plugin_name(name):
+        return name
     try:
         EVADERS.resolve(name)
     except ValueError:

@@ -111,8 +111,8 @@ def _check(stages: Iterable[Stage]) -> dict[str, Stage]:
     return by_name
 
 
-def _descendants(by_name: dict[str, Stage]) -> dict[str, int]:
-    """How many stages depend on each stage, directly or not."""
+def _descendants(by_name: dict[str, Stage]) -> dict[str, set[str]]:
+    """Every stage that depends on each stage, directly or not."""
     users: dict[str, set[str]] = {n: set() for n in by_name}
     for s in by_name.values():
         for need in s.needs.values():
@@ -124,25 +124,7 @@ def _descendants(by_name: dict[str, Stage]) -> dict[str, int]:
             memo[n] = set(users[n]).union(*(below(u) for u in users[n]))
         return memo[n]
 
-    return {n: len(below(n)) for n in by_name}
-
-
-def _above(by_name: dict[str, Stage], name: str) -> set[str]:
-    """Every stage `name` depends on, directly or not."""
-    out: set[str] = set()
-    todo = list(by_name[name].needs.values())
-    while todo:
-        n = todo.pop()
-        if n not in out:
-            out.add(n)
-            todo += by_name[n].needs.values()
-    return out
-
-
-def _below(by_name: dict[str, Stage], names) -> list[str]:
-    """Every stage that depends on one of `names`, directly or not."""
-    names = set(names)
-    return [n for n in by_name if n not in names and _above(by_name, n) & names]
+    return {n: below(n) for n in by_name}
 
 
 def folder(root: str | os.PathLike, stage: Stage, key: str) -> Path:
@@ -322,10 +304,14 @@ def run(
             records[n] = rec
     # what was computed from a stage that runs again (broken, or its record gone while what
     # depends on it stayed) is redone too
-    rerun = set(redo) | {n for n in by_name if n not in records}
-    for n in _below(by_name, rerun):
-        if n in records or n in redo:
-            redo.setdefault(n, f"it depends on {', '.join(sorted(rerun & _above(by_name, n)))}")
+    below = _descendants(by_name)
+    upstream: dict[str, list[str]] = {}
+    for r in sorted(set(redo) | {n for n in by_name if n not in records}):
+        for n in below[r]:
+            if n in records or n in redo:
+                upstream.setdefault(n, []).append(r)
+    for n, ups in upstream.items():
+        redo.setdefault(n, f"it depends on {', '.join(ups)}")
     for n, why in redo.items():
         records.pop(n, None)
         if dirs[n].exists():
@@ -335,8 +321,7 @@ def run(
         say(f"[{i}/{total}] {n}: cached ({dirs[n]})")
 
     pending = [n for n in by_name if n not in records]
-    below = _descendants(by_name)
-    pending.sort(key=lambda n: -below[n])  # the longest chains first, so they finish soonest
+    pending.sort(key=lambda n: -len(below[n]))  # the longest chains first, so they finish soonest
     running: dict[cf.Future, str] = {}
     started: dict[str, float] = {}
     failed: list[str] = []

@@ -92,7 +92,8 @@ def test_robots_on_their_own_detections_capture_when_the_batched_student_does(st
 
 
 def test_onnxruntime_and_torchscript_give_the_controllers_commands(student_ck, open_loop, tmp_path):
-    from learning.deploy.export import StudentStep, example_inputs, export
+    from learning.deploy.controller import StudentStep
+    from learning.deploy.export import example_inputs, export
     from learning.deploy.runtime import OnnxController
 
     _, single, _, running, (ics, seen) = open_loop

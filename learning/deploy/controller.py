@@ -16,23 +16,45 @@ world's detections it gives the batched student pursuer's commands (tests/test_d
 from __future__ import annotations
 
 import torch
+from torch import Tensor, nn
 
 from learning import checkpoints
 from learning.agents.learned import config_field, student_net
 from learning.agents.networks import Student
 from learning.world.env import WorldConfig
-from learning.world.features import ActionScale, student_obs
+from learning.world.features import rel_features, var_features
 from learning.world.sensing import KalmanFilter, SensingConfig, camera
 
 
-class Controller:
-    def __init__(self, student: Student, sensing: SensingConfig, world: WorldConfig | None = None):
+class StudentStep(nn.Module):
+    """One control step of a partial student on its filter's output (see the module doc)."""
+
+    def __init__(self, student: Student, world: WorldConfig):
+        super().__init__()
         if student.mode != "partial":
-            raise ValueError("a robot's controller needs a partial-observation student")
+            raise ValueError("only a partial-observation student runs on a robot")
+        self.student = student.eval()
+        lim = world.pursuer
+        lo, hi = torch.tensor([lim.v[0], lim.w[0]]), torch.tensor([lim.v[1], lim.w[1]])
+        self.register_buffer("u_centre", (hi + lo) / 2)
+        self.register_buffer("u_half", (hi - lo) / 2)
+
+    def forward(self, estimate: Tensor, var: Tensor, detected: Tensor, prev_action: Tensor,
+                h: Tensor, c: Tensor):  # fmt: skip
+        x = torch.cat((rel_features(estimate), var_features(var), detected, prev_action), -1)
+        _, a, (h, c) = self.student.step(x, (h, c))
+        a = a.clamp(-1.0, 1.0)
+        return self.u_centre + self.u_half * a, a, h, c
+
+
+class Controller:
+    """The filter here, the network a StudentStep (or its TorchScript export, as `net`)."""
+
+    def __init__(self, student: Student, sensing: SensingConfig, world: WorldConfig | None = None):
         self.student = student.eval()
         self.sensing = sensing
         self.world = world or WorldConfig(num_envs=1)
-        self.scale = ActionScale(self.world.pursuer)
+        self.net = StudentStep(self.student, self.world)
         self.kf = KalmanFilter(sensing.kalman, 1, self.world.dt)
         self.reset()
 
@@ -50,26 +72,17 @@ class Controller:
         self.hidden = self.student.init_hidden(1)
         self.prev = torch.zeros(1, 2)
         self.applied = None  # the command given last, as the robot executes it
-        self.detected = torch.zeros(1, dtype=torch.bool)
+        self.detected = torch.zeros(1, 1)
 
     @torch.no_grad()
     def step(self, detection) -> tuple[float, float]:
         if self.applied is not None:  # what happened since the last command
             u = torch.stack((self.applied[:, 0], torch.zeros(1), self.applied[:, 1]))
-            self.detected = torch.tensor([detection is not None])
+            self.detected = torch.tensor([[float(detection is not None)]])
             y = torch.tensor(detection if detection is not None else (0.0, 0.0, 0.0))
-            self.kf.step(u, y.view(3, 1).float(), self.detected)
-        obs = _Obs(self.kf.mean, self.kf.var, self.detected)
-        inp = torch.cat((student_obs("partial", obs), self.prev), -1)
-        _, a, self.hidden = self.student.step(inp, self.hidden)
-        self.prev = a.clamp(-1.0, 1.0)
-        self.applied = self.scale.to_command(self.prev)
+            self.kf.step(u, y.view(3, 1).float(), self.detected[:, 0].bool())
+        kf = self.kf
+        self.applied, self.prev, *self.hidden = self.net(kf.mean, kf.var, self.detected,
+                                                         self.prev, *self.hidden)  # fmt: skip
         v, w = self.applied[0].tolist()
         return v, w
-
-
-class _Obs:
-    """The fields of the world's Observation that a partial student reads."""
-
-    def __init__(self, estimate, var, detected):
-        self.estimate, self.var, self.detected = estimate, var, detected

@@ -19,40 +19,19 @@ import sys
 from pathlib import Path
 
 import torch
-from torch import Tensor, nn
+from torch import Tensor
 
 from learning import checkpoints
 from learning.agents.learned import config_field, student_net
 from learning.agents.networks import Student
 from learning.cli import OneLineParser
+from learning.deploy.controller import StudentStep
 from learning.world.env import WorldConfig
-from learning.world.features import rel_features, var_features
 from learning.world.sensing import camera
 
 INPUTS = ("estimate", "var", "detected", "prev_action", "h", "c")
 OUTPUTS = ("command", "action", "h_out", "c_out")
 FORMATS = ("onnx", "torchscript")
-
-
-class StudentStep(nn.Module):
-    """One control step of a partial student on its filter's output (see the module doc)."""
-
-    def __init__(self, student: Student, world: WorldConfig):
-        super().__init__()
-        if student.mode != "partial":
-            raise ValueError("only a partial-observation student runs on a robot")
-        self.student = student.eval()
-        lim = world.pursuer
-        lo, hi = torch.tensor([lim.v[0], lim.w[0]]), torch.tensor([lim.v[1], lim.w[1]])
-        self.register_buffer("u_centre", (hi + lo) / 2)
-        self.register_buffer("u_half", (hi - lo) / 2)
-
-    def forward(self, estimate: Tensor, var: Tensor, detected: Tensor, prev_action: Tensor,
-                h: Tensor, c: Tensor):  # fmt: skip
-        x = torch.cat((rel_features(estimate), var_features(var), detected, prev_action), -1)
-        _, a, (h, c) = self.student.step(x, (h, c))
-        a = a.clamp(-1.0, 1.0)
-        return self.u_centre + self.u_half * a, a, h, c
 
 
 def example_inputs(student: Student) -> tuple[Tensor, ...]:

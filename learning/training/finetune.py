@@ -106,6 +106,7 @@ class FinetuneRun(DaggerRun):
     the latent's or the action's. Row 0 is the un-adapted student."""
 
     identity = "finetune"  # the checkpoint's config is the student's (a student checkpoint)
+    update_norm = False  # the normaliser belongs to the frozen policy as much as to the encoder
     metrics = ("eval_capture_rate", "eval_mean_ttc", "capture_rate", "loss")
 
     def __init__(self, cfg: FinetuneConfig, student: Student, scfg: StudentConfig, mode: str):
@@ -129,9 +130,6 @@ class FinetuneRun(DaggerRun):
         if self.cfg.eval_every:
             row.update(self.evaluate())
         return row
-
-    def segment(self, seed: int) -> None:
-        super().segment(seed, update_norm=False)
 
     def iteration(self, it: int) -> dict:
         chunk = self.roll.chunk(self.cfg.chunk_steps)

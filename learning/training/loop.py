@@ -19,7 +19,6 @@ returns it untouched.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import time
@@ -83,7 +82,7 @@ def greedy_episodes(pursuer, cfg, module: torch.nn.Module, n_ics: int, evader=No
     cfg.evader_params) or None (cfg.evader)."""
     if not isinstance(evader, Evader):
         evader = evaders_pkg.make(evader or cfg.evader, **cfg.evader_params)
-    world = dataclasses.replace(cfg.world(0, n_ics), stagger_start=False)
+    world = cfg.world(0, n_ics)  # run_episodes starts every episode on a common clock
     ics = initial_conditions(n_ics, 0, world)
     was = module.training
     module.eval()

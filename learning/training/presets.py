@@ -9,7 +9,11 @@ import json
 import math
 from dataclasses import dataclass
 
+import torch
+
 from evaders.checks import ConfigError, check_int, check_number
+from evaders.registry import no_imports
+from learning.checkpoints import relocate
 
 PRESETS = ("smoke", "quick", "paper")
 
@@ -106,11 +110,6 @@ class PresetConfig:
         (evaders.registry.no_imports), runs on the CPU where it was trained on a GPU this
         machine lacks, and finds the checkpoints it points to again after a studies cache
         moved (checkpoints.relocate, relative to the file `checkpoint`)."""
-        import torch
-
-        from evaders.registry import no_imports
-        from learning.checkpoints import relocate
-
         d = dict(d)
         if str(d.get("device", "cpu")).startswith("cuda") and not torch.cuda.is_available():
             d["device"] = "cpu"
@@ -153,8 +152,6 @@ class RunConfig(PresetConfig):
 
 
 def check_device(owner: str, device: str) -> None:
-    import torch
-
     try:
         kind = torch.device(device).type
     except (RuntimeError, TypeError):

@@ -256,6 +256,7 @@ class DaggerRun(loop.Training):
 
     kind = "student"
     metrics = ("capture_rate", "eval_capture_rate", "action_loss", "latent_loss", "lr")
+    update_norm = True  # the observation normaliser learns from the rollouts
 
     def __init__(self, cfg, student: Student, scfg: StudentConfig, params, lr: float):
         """cfg: the run's config; scfg: the student's (its world, sensing and evader);
@@ -273,13 +274,13 @@ class DaggerRun(loop.Training):
         self.student.load_state_dict(ck["model"])
         self.opt.load_state_dict(ck["optimizer"])
 
-    def segment(self, seed: int, update_norm: bool = True) -> None:
+    def segment(self, seed: int) -> None:
         if self.labels is None:  # built once a run trains (a final checkpoint needs none)
             self.labels = TeacherLabels(self.scfg)
         scfg = self.scfg
-        world = scfg.world(seed, self.cfg.num_envs)
-        self.roll = DaggerRollout(self.student, self.labels, world, self.cfg.evader,
-                                  scfg.sensing(), self.cfg.evader_params, update_norm)  # fmt: skip
+        cfg, world = self.cfg, scfg.world(seed, self.cfg.num_envs)
+        self.roll = DaggerRollout(self.student, self.labels, world, cfg.evader, scfg.sensing(),
+                                  cfg.evader_params, self.update_norm)  # fmt: skip
 
     def step(self, loss: Tensor, max_grad_norm: float) -> None:
         self.opt.zero_grad(set_to_none=True)
