@@ -21,9 +21,11 @@ These are thin views: the numbers are the world's (learning.world).
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium
+import numba
 import numpy as np
 import torch
 from gymnasium import spaces
@@ -35,7 +37,7 @@ from evaders.base import Evader
 from evaders.marl import MarlActorConfig
 from learning.training.marl import MarlConfig
 from learning.world.env import PursuitEvasionEnv, WorldConfig
-from learning.world.features import future_features, rel_features, student_obs
+from learning.world.features import POS_SCALE, future_features, rel_features, student_obs
 from learning.world.sensing import SensingConfig, camera
 
 ID = "hjpursuit/Pursuit-v0"
@@ -75,11 +77,87 @@ class PursuerView:
         return torch.cat(parts, -1)
 
 
-def _world(num_envs: int, seed: int, privileged: bool, world: dict | None) -> WorldConfig:
+def _world(num_envs: int, seed: int, privileged: bool, world: dict | None,
+           auto_reset: bool = False) -> WorldConfig:  # fmt: skip
     kw = {"future_steps": 8 if privileged else 0, **(world or {})}
     if privileged and kw["future_steps"] < 1:
         raise ValueError("privileged=True needs world future_steps >= 1")
-    return WorldConfig(num_envs=num_envs, seed=seed, auto_reset=False, **kw)
+    return WorldConfig(num_envs=num_envs, seed=seed, auto_reset=auto_reset, **kw)
+
+
+@numba.njit(cache=True)
+def _final_rows(done, pose, steps, inv_scale, dt_t):  # pragma: no cover - compiled
+    """The true-state observation of the done rows from their poses (before their reset), the
+    rows and the done mask."""
+    ids = np.flatnonzero(done)
+    f = np.empty((ids.size, 5), np.float32)
+    for k in range(ids.size):
+        j = ids[k]
+        tp = pose[2, 0, j]
+        dx, dy, dth = (
+            pose[0, 1, j] - pose[0, 0, j],
+            pose[1, 1, j] - pose[1, 0, j],
+            pose[2, 1, j] - tp,
+        )
+        c, s = math.cos(tp), math.sin(tp)
+        f[k, 0] = (c * dx + s * dy) * inv_scale
+        f[k, 1] = (c * dy - s * dx) * inv_scale
+        f[k, 2] = math.sin(dth)  # sin and cos need no wrap of the angle
+        f[k, 3] = math.cos(dth)
+        f[k, 4] = 1.0 - steps[j] * dt_t
+    return ids, f, done.copy()
+
+
+@numba.njit(cache=True)
+def _observe(rel, ttg, reward, captured, truncated, inv_scale, inv_t):  # pragma: no cover
+    """The batch's observation (but its sin and cos, which numpy's vector loops do ~5x
+    faster), reward and flags, copied out of the world's buffers."""
+    n = ttg.size
+    obs = np.empty((n, 5), np.float32)
+    r = np.empty(n, np.float32)
+    term = np.empty(n, np.bool_)
+    trunc = np.empty(n, np.bool_)
+    for j in range(n):
+        obs[j, 0] = rel[j, 0] * inv_scale
+        obs[j, 1] = rel[j, 1] * inv_scale
+        obs[j, 4] = ttg[j] * inv_t
+        r[j] = reward[j]
+        term[j] = captured[j]
+        trunc[j] = truncated[j] and not captured[j]
+    return obs, r, term, trunc
+
+
+class _TrueStateWriter:
+    """PursuerView.features without sensing or privileged future, written by two compiled
+    loops over views of the world's buffers, and the final observation of the environments
+    the world resets itself, read from their poses just before the reset (tests/test_gym.py
+    checks both against PursuerView.features). It exists because every numpy or torch call
+    after a world step costs microseconds, and at 4096 environments the ~40 calls of the
+    plain path made the adapter half as fast as the world (results/benchmarks/gym.md)."""
+
+    def __init__(self, env: PursuitEvasionEnv):
+        self.env = env
+        views = (env.rel, env.observation().time_to_go, env.reward, env.captured, env.truncated)
+        self.views = tuple(t.numpy() for t in views)  # updated in place by every step
+        self.pose, self.steps, self.done = (
+            env.pose.numpy(),
+            env.step_count.numpy(),
+            env.done.numpy(),
+        )
+        self.inv_t = 1.0 / env.config.horizon_s
+        self.dt_t = env.config.dt / env.config.horizon_s
+        self.final: tuple | None = None  # (rows, their observations, mask) of this step
+        env.before_reset = self.keep_final
+
+    def observe(self):
+        obs, r, term, trunc = _observe(*self.views, 1.0 / POS_SCALE, self.inv_t)
+        th = self.views[0][:, 2]
+        np.sin(th, out=obs[:, 2])
+        np.cos(th, out=obs[:, 3])
+        return obs, r, term, trunc
+
+    def keep_final(self, ids: torch.Tensor) -> None:
+        self.final = _final_rows(self.done, self.pose, self.steps, 1.0 / POS_SCALE, self.dt_t)
 
 
 class _Batch:
@@ -92,30 +170,60 @@ class _Batch:
         self.world_overrides, self.evader_params = dict(world or {}), dict(evader_params)
         self.view = PursuerView(_world(n, 0, privileged, world), self.sensing, privileged)
         self.env = None
+        self.writer: _TrueStateWriter | None = None
 
-    def start(self, seed: int) -> np.ndarray:
-        cfg = _world(self.n, seed, self.privileged, self.world_overrides)
+    def start(self, seed: int, autoreset: bool = False) -> np.ndarray:
+        """A new world; with autoreset and the true state, one that resets finished
+        environments itself (the fast path of step)."""
+        fast = autoreset and self.sensing is None and not self.privileged
+        cfg = _world(self.n, seed, self.privileged, self.world_overrides, auto_reset=fast)
         ev = self.evader if isinstance(self.evader, str) else self.evader()
         self.env = PursuitEvasionEnv(cfg, ev, sensing=self.sensing, **self.evader_params)
-        return self.view.features(self.env.reset()).numpy()
+        obs = self.env.reset()
+        self.writer = _TrueStateWriter(self.env) if fast else None
+        return self.view.features(obs).numpy()
 
     def step(self, action, autoreset: bool = True):
-        """One world step -> (obs, reward, terminated, truncated, ended rows, their final obs);
-        with autoreset the finished environments are reset (their obs the new episode's
-        first), else they stand still at their last observation."""
-        a = torch.as_tensor(np.asarray(action), dtype=self.env.dtype).reshape(self.n, 2)
+        """One world step -> (obs, reward, terminated, truncated, final); with autoreset the
+        finished environments are reset (their obs the new episode's first) and final is
+        (their rows, their last observations, the done mask) or None; else they stand still
+        at their last observation."""
+        if self.writer is not None:
+            return self._fast_step(action)
+        a = torch.from_numpy(_commands(action, self.n)).to(self.env.dtype)
         with torch.inference_mode():
             obs, reward, done, info = self.env.step(a)
             captured = info["captured"].numpy().copy()
             truncated = info["truncated"].numpy() & ~captured
             reward = reward.numpy().copy()
-            ended, final = None, None
+            final = None
             if autoreset and bool(done.any()):
-                ended = done.nonzero().squeeze(1)
-                final = self.view.features(_rows(obs, ended)).numpy()
-                obs = self.env.reset(ended)
+                ids = done.nonzero().squeeze(1)
+                final = (
+                    ids.numpy(),
+                    self.view.features(_rows(obs, ids)).numpy(),
+                    done.numpy().copy(),
+                )
+                obs = self.env.reset(ids)
             out = self.view.features(obs).numpy()
-        return out, reward, captured, truncated, ended, final
+        return out, reward, captured, truncated, final
+
+    def _fast_step(self, action):
+        w = self.writer
+        w.final = None
+        with torch.inference_mode():
+            self.env.step(torch.from_numpy(_commands(action, self.n)))
+        return (*w.observe(), w.final)
+
+
+def _commands(action, n: int) -> np.ndarray:
+    """(n, 2) float32 commands, without a copy when they already are."""
+    a = action
+    if type(a) is not np.ndarray or a.dtype != np.float32 or a.shape != (n, 2):
+        a = np.asarray(action, dtype=np.float32).reshape(n, 2)
+    if not a.flags.c_contiguous:  # torch.from_numpy refuses negative strides
+        a = np.ascontiguousarray(a)
+    return a
 
 
 def _rows(obs, idx):
@@ -163,17 +271,16 @@ class PursuitVectorEnv(VectorEnv):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        return self._b.start(int(self.np_random.integers(2**31))), {}
+        return self._b.start(int(self.np_random.integers(2**31)), autoreset=True), {}
 
     def step(self, actions):
-        obs, r, term, trunc, ended, final = self._b.step(actions)
+        obs, r, term, trunc, final = self._b.step(actions)
         infos: dict[str, Any] = {}
-        if ended is not None:
-            rows = ended.numpy()
-            infos["final_obs"] = np.full(self.num_envs, None, dtype=object)
-            infos["final_obs"][rows] = list(final)
-            infos["_final_obs"] = np.zeros(self.num_envs, bool)
-            infos["_final_obs"][rows] = True
+        if final is not None and final[0].size:
+            rows, last, mask = final
+            infos["final_obs"] = np.empty(self.num_envs, object)  # None-filled
+            infos["final_obs"][rows] = list(last)
+            infos["_final_obs"] = mask
         return obs, r, term, trunc, infos
 
 

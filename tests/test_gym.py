@@ -14,6 +14,7 @@ from gymnasium.utils.env_checker import check_env  # noqa: E402
 from pettingzoo.test import parallel_api_test  # noqa: E402
 
 import learning.gym as lg  # noqa: E402
+from evaders.unicycle import relative_state  # noqa: E402
 from learning.world.env import PursuitEvasionEnv, WorldConfig  # noqa: E402
 from learning.world.features import rel_features  # noqa: E402
 
@@ -31,33 +32,75 @@ def test_the_single_env_passes_gymnasiums_checker(kw, dim):
     np.testing.assert_array_equal(obs, again)
 
 
-def test_the_vector_env_is_the_world_with_same_step_autoreset():
-    n = 128
+@pytest.mark.parametrize("n", [1, 128])
+def test_the_vector_env_is_the_world_with_same_step_autoreset(n):
+    """The fast path (numba over the world's buffers, the world's own resets) against the
+    world stepped beside it, its final observations computed in torch from its poses."""
     envs = gymnasium.make_vec(lg.ID, num_envs=n, evader="dubins")
     assert isinstance(envs, lg.PursuitVectorEnv) and envs.observation_space.shape == (n, 5)
     obs, _ = envs.reset(seed=0)
+    assert envs._b.writer is not None  # the true state takes the fast path
     world = PursuitEvasionEnv(
         WorldConfig(num_envs=n, seed=envs._b.env.config.seed, future_steps=0), "dubins"
     )
     ref = world.reset()
+    finals = {}
+
+    def keep(ids):  # torch, from the poses, before the world resets these rows
+        rel = relative_state(world.pursuer_state[ids], world.evader_state[ids])
+        ttg = 1.0 - world.step_count[ids] * world.config.dt / world.config.horizon_s
+        finals["obs"] = torch.cat((rel_features(rel), ttg.unsqueeze(-1)), -1).numpy()
+
+    world.before_reset = keep
     rng = np.random.default_rng(1)
     ended = 0
     for _ in range(150):
         a = rng.uniform(envs.action_space.low, envs.action_space.high).astype(np.float32)
-        obs, r, term, trunc, info = envs.step(a)
+        obs, r, term, trunc, info = envs.step(a[:, ::-1][:, ::-1])  # a strided view
+        finals.clear()
         ref, rr, done, rinfo = world.step(torch.as_tensor(a))
-        np.testing.assert_array_equal(r, rr.numpy().astype(np.float64))
+        assert obs.dtype == np.float32 and obs.flags.c_contiguous
+        np.testing.assert_array_equal(r, rr.numpy())
         np.testing.assert_array_equal(term, rinfo["captured"].numpy())
         np.testing.assert_array_equal(term | trunc, done.numpy())
-        np.testing.assert_array_equal(obs[:, :4], rel_features(ref.rel).numpy())
+        assert not (term & trunc).any()
+        np.testing.assert_allclose(obs[:, :4], rel_features(ref.rel).numpy(), atol=1e-6)
+        np.testing.assert_allclose(obs[:, 4], ref.time_to_go.numpy() / 20.0, atol=1e-6)
+        assert ("final_obs" in info) == bool(done.any())
         if "final_obs" in info:
             mask = info["_final_obs"]
-            assert (mask == (term | trunc)).all()
+            np.testing.assert_array_equal(mask, term | trunc)
+            assert all(x is None for x in info["final_obs"][~mask])
             final = np.stack(info["final_obs"][mask])
+            np.testing.assert_allclose(final, finals["obs"], atol=1e-5)
             np.testing.assert_allclose(final[trunc[mask], 4], 0.0, atol=1e-6)  # T - t = 0
             np.testing.assert_allclose(obs[mask, 4], 1.0)  # a fresh episode
             ended += int(mask.sum())
     assert ended >= n  # every environment ran out of time at least once
+
+
+def test_the_vector_env_with_sensing_keeps_the_last_estimate():
+    """The general path (sensing: the adapter resets the world itself): a finished
+    environment's final observation is its last step's, then it starts afresh."""
+    n = 64
+    envs = gymnasium.make_vec(lg.ID, num_envs=n, sensing=True)
+    envs.reset(seed=2)
+    assert envs._b.writer is None
+    rng = np.random.default_rng(0)
+    ended = 0
+    for _ in range(120):
+        before = envs._b.env.step_count.clone()
+        a = rng.uniform(envs.action_space.low, envs.action_space.high, (n, 2))
+        obs, r, term, trunc, info = envs.step(a)
+        if "final_obs" in info:
+            mask = info["_final_obs"]
+            np.testing.assert_array_equal(mask, term | trunc)
+            final = np.stack(info["final_obs"][mask])
+            ttg = 1.0 - (before[mask] + 1).numpy() * 0.2 / 20.0
+            np.testing.assert_allclose(final[:, 8], ttg, atol=1e-6)
+            np.testing.assert_allclose(obs[mask, 8], 1.0)
+            ended += int(mask.sum())
+    assert ended >= n
 
 
 @pytest.mark.filterwarnings("ignore::UserWarning")

@@ -211,6 +211,9 @@ class PursuitEvasionEnv:
         self._fut_scratch = torch.zeros(4, self.future_horizon, n, **kw) if k else None
         self._fut_xy = torch.zeros(self.future_horizon, 2, n, **kw) if k else None
         self._started = False
+        # called with the ids of finished environments just before an automatic reset
+        # replaces their state (the Gymnasium adapter reads their final observation there)
+        self.before_reset = None
         self._spawns = SamplePool(lambda k: (self.sample_initial(k).T,), max(64, n // 8))
         self._views()
 
@@ -357,7 +360,10 @@ class PursuitEvasionEnv:
             self._sense()
         reset = cfg.auto_reset and bool(self.done.any())
         if reset:
-            self._reset_ids(self.done.nonzero().squeeze(1))
+            ids = self.done.nonzero().squeeze(1)
+            if self.before_reset is not None:
+                self.before_reset(ids)
+            self._reset_ids(ids)
         if reset or self.sensing is None:
             self._relative(recompute_offsets=reset)
         self._observe_extras()
