@@ -11,10 +11,11 @@ iterations both are played greedily on the same fixed ICs (loop.greedy_eval: see
 random evader's seed-0 streams). Rows: env steps, training wall-clock (evaluation time
 excluded) and the greedy capture rate.
 
---ablations adds rsl_rl variants, each moved one step towards our PPO, to find which difference
-makes one learn faster per sample: one global grad-norm clip over actor and critic (ours) in
-place of rsl_rl's separate clips, time-outs terminal (no bootstrap, ours), our lookahead
-encoder network and small last-layer init, and all three together.
+--ablations adds variants, each trained for --ablation-iterations: our PPO with one of the two
+things it took from rsl_rl undone (ours+global-clip: one grad-norm clip over actor and critic
+together; ours+no-bootstrap: time-outs terminal) or both (ours+before: our PPO before this
+benchmark), and rsl_rl moved one step towards that former PPO: the global clip, time-outs
+terminal, our lookahead encoder network and small last-layer init, and all three together.
 
 Writes results/benchmarks/ppo_peers.{md,json,png}; run directories go to --runs.
 """
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import io
 import json
 import math
@@ -125,8 +127,19 @@ def teacher_config(args, seed: int, iterations: int | None = None) -> TeacherCon
     )
 
 
-def run_ours(args, seed: int) -> dict:
-    cfg = teacher_config(args, seed)
+# name -> PPOConfig overrides: our PPO with one of the two things it took from rsl_rl undone,
+# and with both undone (before: our PPO until this benchmark)
+OURS_VARIANTS = {
+    "ours+global-clip": {"grad_clip": "global"},
+    "ours+no-bootstrap": {"bootstrap_timeouts": False},
+    "ours+before": {"grad_clip": "global", "bootstrap_timeouts": False},
+}
+
+
+def run_ours(args, seed: int, name: str = "ours", iterations: int | None = None) -> dict:
+    cfg = teacher_config(args, seed, iterations)
+    if name != "ours":
+        cfg = dataclasses.replace(cfg, ppo=dataclasses.replace(cfg.ppo, **OURS_VARIANTS[name]))
     evals: list[float] = []
 
     def probe(policy):
@@ -135,7 +148,7 @@ def run_ours(args, seed: int) -> dict:
         evals.append(time.perf_counter() - t)
         return out
 
-    res = train_ours(cfg, args.runs / f"ours-s{seed}", resume=False, progress=False, probe=probe)
+    res = train_ours(cfg, args.runs / f"{name}-s{seed}", resume=False, progress=False, probe=probe)
     hist = res["history"]
     rows, j = [], 0
     for r in hist:
@@ -149,7 +162,7 @@ def run_ours(args, seed: int) -> dict:
         "value_loss": [r["value_loss"] for r in hist],
     }
     total = hist[-1]["wall_s"] - sum(evals)
-    return {"learner": "ours", "seed": seed, "rows": rows, "per_iteration": per_it,
+    return {"learner": name, "seed": seed, "rows": rows, "per_iteration": per_it,
             "train_wall_s": total, "eval_s": sum(evals)}  # fmt: skip
 
 
@@ -216,7 +229,7 @@ def _norm(params) -> float:
 def diagnose(args, seed: int, iterations: int) -> dict:
     """Gradient norms per minibatch of both PPOs over their first iterations (separate runs,
     not timed): the actor's and the critic's gradient norm before clipping and the actor's
-    after it (ours: one global clip; rsl_rl: one clip each)."""
+    after it (each clips actor and critic apart; PPOConfig.grad_clip="global" is one clip)."""
     from learning.agents.networks import ActorCritic
     from learning.training.teacher import PPORun
     from learning.world.features import TeacherObs
@@ -228,18 +241,23 @@ def diagnose(args, seed: int, iterations: int) -> dict:
         torch.manual_seed(cfg.seed)
         policy = ActorCritic(cfg.arch, cfg.future_steps, cfg.net)
     critic = {id(p) for p in policy.critic.parameters()}
-    rec: list[tuple[float, float, float]] = []
+    calls: list[tuple[float, float, float]] = []
 
     def record_ours(params, max_norm):
-        c = _norm([p for p in params if id(p) in critic])
-        a = _norm([p for p in params if id(p) not in critic])  # actor, encoder, log-std
-        rec.append((a, c, a * min(1.0, max_norm / (math.hypot(a, c) + 1e-6))))
+        c = [p for p in params if id(p) in critic]
+        a = [p for p in params if id(p) not in critic]  # actor, encoder, log-std
+        calls.append((_norm(a) if a else 0.0, _norm(c) if c else 0.0, max_norm))
 
     algo = PPORun(cfg, policy, TeacherObs(cfg.arch, cfg.world(0).horizon_s), kind="teacher",
                   evaluate=lambda p: {})  # fmt: skip
     with _recording_clips(record_ours):
         hist = loop.run(algo, args.runs / f"diagnose-ours-s{seed}", resume=False,
                         progress=False)["history"]  # fmt: skip
+    if cfg.ppo.grad_clip == "separate":  # two clips per minibatch, actor then critic
+        rec = [(a, c, min(a, m)) for (a, _, m), (_, c, _) in zip(calls[::2], calls[1::2],
+                                                                   strict=True)]  # fmt: skip
+    else:
+        rec = [(a, c, a * min(1.0, m / (math.hypot(a, c) + 1e-6))) for a, c, m in calls]
     out["ours"] = _per_iteration(rec, [r["lr"] for r in hist], [r["value_loss"] for r in hist])
 
     # rsl_rl: its two clips per minibatch, actor then critic
@@ -484,11 +502,13 @@ def markdown(res: dict) -> str:
             "",
             f"## Ablations (first {k} iterations, the same seeds)",
             "",
-            "rsl_rl moved one step at a time towards our PPO (learning.rsl_rl / this script):",
-            "global-clip = one grad-norm clip over actor and critic together (ours);",
-            "no-bootstrap = time-outs terminal (ours); small-init = rsl_rl's MLP with the last",
-            "layer x0.01 (our init); our-net = our lookahead encoder network with our init;",
-            "our-net-default-init = it with PyTorch's init; all-three = global clip, no",
+            "Our PPO with what it took from rsl_rl undone: ours+global-clip = one grad-norm",
+            "clip over actor and critic together; ours+no-bootstrap = time-outs terminal;",
+            "ours+before = both (our PPO before this benchmark). rsl_rl moved one step at a",
+            "time towards that former PPO (learning.rsl_rl / this script): global-clip = that",
+            "one clip; no-bootstrap = time-outs terminal; small-init = rsl_rl's MLP with the",
+            "last layer x0.01 (our init); our-net = our lookahead encoder network with our",
+            "init; our-net-default-init = it with PyTorch's init; all-three = global clip, no",
             "bootstrap and our network.",
             "",
             f"| learner | capture at iteration {k} (mean) | per seed | seeds reaching target "
@@ -555,19 +575,19 @@ def markdown(res: dict) -> str:
 MATCHED = """\
 Matched: the world and its first seed, 1024 envs x 10 steps, 5 epochs x 4 minibatches, clip 0.2,
 gamma 0.99, lambda 0.95, Adam lr 1e-3 with the adaptive-KL schedule (target 0.01, x1.5, bounds
-1e-5..1e-2), value coefficient 1 with the clipped value loss, entropy 0, max grad norm 1, global
-advantage normalisation, ELU (128, 128) actor and critic, running observation normalisation,
-state-independent Gaussian with initial std 0.5 (log-std), actions clipped to [-1, 1]^2 and
-mapped onto [v, w] the same way, the same actor (36) and critic (37) inputs.
+1e-5..1e-2), value coefficient 1 with the clipped value loss, entropy 0, max grad norm 1 for
+the actor and for the critic apart and time-outs bootstrapped with r + gamma V(s) (both ours
+since this benchmark found them), global advantage normalisation, ELU (128, 128) actor and
+critic, running observation normalisation, state-independent Gaussian with initial std 0.5
+(log-std), actions clipped to [-1, 1]^2 and mapped onto [v, w] the same way, the same actor
+(36) and critic (37) inputs.
 
 Not matched (rsl_rl's own design, kept): the actor is rsl_rl's plain MLP (36 -> 128 -> 128 -> 2)
 where ours is the lookahead encoder E* (future 32 -> 64 -> 8) and the MLP on [rel 4, latent 8];
-PyTorch's default init (ours scales the actor's last layer by 0.01); separate grad-norm clips of
-actor and critic (ours: one over both); time-outs bootstrapped with r + gamma V(s) (ours:
-terminal; the critic sees the time-to-go); the normaliser updated after each update (ours:
-before each step); one minibatch permutation per iteration (ours: per epoch); our loop rebuilds
-the world every 25 iterations (resumable segments) and writes a checkpoint then, rsl_rl's does
-neither."""
+PyTorch's default init (ours scales the actor's last layer by 0.01); the normaliser updated
+after each update (ours: before each step); one minibatch permutation per iteration (ours: per
+epoch); our loop rebuilds the world every 25 iterations (resumable segments) and writes a
+checkpoint then, rsl_rl's does neither."""
 
 
 def main(argv=None) -> int:
@@ -602,7 +622,7 @@ def main(argv=None) -> int:
     import rsl_rl  # noqa: F401 - fail early without rsl-rl-lib
 
     *_, variants = _rsl()
-    extra = [v for v in variants if v != "rsl_rl"] if args.ablations else []
+    extra = [*OURS_VARIANTS, *(v for v in variants if v != "rsl_rl")] if args.ablations else []
     if args.variants:
         unknown = sorted(set(args.variants) - set(extra))
         if unknown:
@@ -614,10 +634,10 @@ def main(argv=None) -> int:
     for seed in args.seeds:
         for name in ["ours", "rsl_rl", *extra]:
             t = time.perf_counter()
-            if name == "ours":
-                run = run_ours(args, seed)
+            its = args.ablation_iterations if name in extra else None
+            if name == "ours" or name in OURS_VARIANTS:
+                run = run_ours(args, seed, name, its)
             else:
-                its = args.ablation_iterations if name in extra else None
                 run = run_rsl(args, seed, name, its)
             runs.append(run)
             hit = first_hit(run["rows"], args.target)

@@ -81,6 +81,12 @@ def check_interval(
     return (a, b)
 
 
+def check_bool(owner: str, field: str, value: bool) -> bool:
+    if type(value) is not bool:
+        raise ConfigError(f"{owner}.{field} = {value!r} must be true or false")
+    return value
+
+
 def check_choice(owner: str, field: str, value: str, choices: Sequence[str]) -> str:
     if value not in choices:
         raise ConfigError(f"{owner}.{field} = {value!r} is not one of {', '.join(choices)}")

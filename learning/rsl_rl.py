@@ -178,17 +178,13 @@ def runner_config(cfg=None, *, actor: str = "mlp") -> dict:
     adaptive-KL schedule (target, x1.5 steps, bounds 1e-5..1e-2), value coefficient, clipped
     value loss, entropy coefficient, max grad norm, Adam, global advantage normalisation, ELU,
     hidden sizes, running observation normalisation, a state-independent log-std Gaussian with
-    the same initial std.
+    the same initial std, grad-norm clips of actor and critic apart, time-outs bootstrapped.
     Not matched (rsl_rl's own choices, kept so this is *its* PPO):
       - actor: "mlp" (default) is rsl_rl's MLPModel of the teacher's actor_hidden on the whole
         36-d input, not our lookahead encoder E* (future -> encoder_hidden -> latent_dim) +
         actor MLP on [rel, latent]; "lookahead" plugs LookaheadNet in (our layout and small
         last-layer init) through rsl_rl's network_cfg;
       - weight init: PyTorch's default everywhere (ours scales the actor's last layer by 0.01);
-      - grad clipping: rsl_rl clips actor and critic to max_grad_norm *separately*, ours one
-        global norm over both;
-      - time-outs: rsl_rl bootstraps r + gamma V(s) on extras["time_outs"]; ours treats the
-        time limit as terminal (its critic sees the time-to-go);
       - normaliser: updated after each update from the rollout (ours before each step), and
         (x - mean) / (std + 1e-2) vs ours (x - mean) / sqrt(var + 1e-2);
       - minibatches: one permutation per iteration reused over the epochs (ours reshuffles).

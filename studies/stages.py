@@ -24,13 +24,13 @@ EVAL_FILE = "eval.nc"
 #: The tube's solve itself is versioned by hjreach.solver.FORMAT_VERSION, in hjreach's key.
 VERSIONS = {
     "tube": 0,
-    "teacher": 0,
-    "marl": 0,
+    "teacher": 1,  # 1: PPO clips actor and critic apart, bootstraps time-outs
+    "marl": 1,  # 1: the same PPO change
     "student": 0,
     "evaluate": 0,
     "oracles": 0,
     "finetune": 0,
-    "direct_ppo": 0,
+    "direct_ppo": 1,  # 1: the same PPO change
 }
 
 

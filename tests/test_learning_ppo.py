@@ -46,6 +46,44 @@ def test_gae_on_a_hand_computed_two_step_episode():
     torch.testing.assert_close(s.returns[:, 0], torch.tensor([d0 + g * lam * d1 + 0.5, d1 + 0.25]))
 
 
+def test_a_time_out_is_bootstrapped_with_its_own_value_and_a_capture_is_not():
+    s = RolloutStorage(2, 2, 4, 4)
+    s.rewards[:] = torch.tensor([[1.0, 1.0], [2.0, 2.0]])
+    s.values[:] = torch.tensor([[0.5, 0.5], [0.25, 0.25]])
+    s.dones[1] = True  # both episodes end with step 1: env 0 by the time limit, env 1 caught
+    s.timeouts[1, 0] = True
+    g, lam = 0.9, 0.8
+    s.compute_returns(torch.tensor([100.0, 100.0]), g, lam, bootstrap_timeouts=True)
+    d1 = torch.tensor([2.0 + g * 0.25 - 0.25, 2.0 - 0.25])  # rsl_rl: r + gamma V(s), s = own
+    d0 = 1.0 + g * 0.25 - 0.5
+    torch.testing.assert_close(s.returns[1], d1 + 0.25)
+    torch.testing.assert_close(s.returns[0], d0 + g * lam * d1 + 0.5)
+    s.compute_returns(torch.tensor([100.0, 100.0]), g, lam, bootstrap_timeouts=False)
+    torch.testing.assert_close(s.returns[1], torch.tensor([2.0, 2.0]))
+
+
+def test_the_actor_step_is_clipped_apart_from_the_critics():
+    """A huge critic gradient must not shrink the actor's under grad_clip="separate"."""
+    from learning.training.ppo import PPO, PPOConfig
+
+    torch.manual_seed(0)
+    grads = {}
+    for mode in ("separate", "global"):
+        policy = ActorCritic("reactive", 8, NetConfig())
+        algo = PPO(policy, PPOConfig(grad_clip=mode, max_grad_norm=1.0))
+        for p in policy.parameters():
+            p.grad = torch.full_like(p, 1e-3)
+        for p in policy.critic.parameters():
+            p.grad.fill_(10.0)
+        for group in algo.clip_groups:
+            torch.nn.utils.clip_grad_norm_(group, algo.config.max_grad_norm)
+        actor = [p.grad for n, p in policy.named_parameters() if not n.startswith("critic.")]
+        grads[mode] = torch.linalg.vector_norm(torch.cat([g.flatten() for g in actor]))
+    n_actor = sum(p.numel() for n, p in policy.named_parameters() if not n.startswith("critic."))
+    torch.testing.assert_close(grads["separate"], torch.tensor(1e-3 * n_actor**0.5))  # unclipped
+    assert grads["global"] < 1e-2 * grads["separate"]
+
+
 def test_gaussian_log_prob_matches_torch_distributions():
     mu, log_std = torch.randn(5, 2), torch.randn(2) * 0.3
     a = torch.randn(5, 2)

@@ -282,6 +282,7 @@ class MarlRun(loop.Training):
                 storage.add(
                     rec["actor_obs"], co, starts, rec["action"], rec["mu"],
                     rec["log_prob"], value, r * cfg.reward_scale, done,
+                    info["truncated"] & ~info["captured"],
                 )  # fmt: skip
                 stats.step(done, info["captured"], r)
                 if done.any():
@@ -289,7 +290,7 @@ class MarlRun(loop.Training):
                 starts = done
             last_value = model.value(learner.critic_obs(env.evader_obs()))
         self.obs, self.starts = obs, starts
-        storage.compute_returns(last_value, cfg.ppo.gamma, cfg.ppo.lam)
+        storage.compute_returns(last_value, cfg.ppo.gamma, cfg.ppo.lam, cfg.ppo.bootstrap_timeouts)
         update = self.algo.update(storage, self.cpu_gen)
         return {**stats.row(), "pursuer_speed": speed, **update}
 

@@ -1,5 +1,13 @@
 """PPO in the style of rsl_rl with the SPEC defaults: clipped surrogate and clipped value loss,
-advantage normalisation, adaptive-KL learning rate, global grad-norm clipping."""
+advantage normalisation, adaptive-KL learning rate, and two things taken from rsl_rl because
+they made it learn ~1.3x faster per sample (results/benchmarks/ppo_peers.md):
+
+- the grad norms of actor and critic are clipped apart. Rewards are unscaled, so the critic's
+  gradient norm grows to ~100 while the actor's stays below 1, and one clip over both shrank
+  the actor's step to ~0.002 of its size (grad_clip="global" is that former clip);
+- a time-out step is bootstrapped, its reward + gamma V(s) (bootstrap_timeouts=False: the time
+  limit a terminal, as before; the critic sees the time to go either way).
+"""
 
 from __future__ import annotations
 
@@ -9,7 +17,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from evaders.checks import check_choice, check_int, check_number
+from evaders.checks import check_bool, check_choice, check_int, check_number
 from learning.agents.networks import ActorCritic
 from learning.training.storage import RolloutStorage
 
@@ -29,6 +37,8 @@ class PPOConfig:
     clip_value: bool = True
     entropy_coef: float = 0.0
     max_grad_norm: float = 1.0
+    grad_clip: str = "separate"  # "separate": actor and critic each to max_grad_norm; "global"
+    bootstrap_timeouts: bool = True  # a time-out step's reward += gamma V(s), as rsl_rl
     steps_per_env: int = 10
 
     def __post_init__(self) -> None:
@@ -44,6 +54,9 @@ class PPOConfig:
         check_number(c, "value_coef", self.value_coef, 0.0, 1e3)
         check_number(c, "entropy_coef", self.entropy_coef, -1.0, 1.0)
         check_number(c, "max_grad_norm", self.max_grad_norm, 0.0, 1e6, lo_open=True)
+        check_choice(c, "grad_clip", self.grad_clip, ("separate", "global"))
+        check_bool(c, "clip_value", self.clip_value)
+        check_bool(c, "bootstrap_timeouts", self.bootstrap_timeouts)
         check_int(c, "steps_per_env", self.steps_per_env, 1)
 
 
@@ -58,6 +71,12 @@ class PPO:
         self.config = config
         self.lr = config.lr
         self.optimizer = torch.optim.Adam(policy.parameters(), lr=config.lr)
+        named = list(policy.named_parameters())
+        critic = [p for n, p in named if n.startswith("critic.")]
+        actor = [p for n, p in named if not n.startswith("critic.")]
+        if not critic:
+            raise ValueError(f"{type(policy).__name__} has no 'critic.' parameters to clip apart")
+        self.clip_groups = [actor, critic] if config.grad_clip == "separate" else [actor + critic]
 
     def state(self) -> dict:
         """The checkpoint fields of a PPO run: weights, optimiser and the adapted lr."""
@@ -130,7 +149,8 @@ class PPO:
 
                 self.optimizer.zero_grad(set_to_none=True)
                 loss.backward()
-                torch.nn.utils.clip_grad_norm_(pol.parameters(), cfg.max_grad_norm)
+                for group in self.clip_groups:
+                    torch.nn.utils.clip_grad_norm_(group, cfg.max_grad_norm)
                 self.optimizer.step()
                 sums["value_loss"] += value_loss.item()
                 sums["surrogate_loss"] += surrogate.item()

@@ -25,6 +25,7 @@ class RolloutStorage:
         self.values = z()
         self.rewards = z()
         self.dones = z(dtype=torch.bool)  # the episode ended with this step (terminal)
+        self.timeouts = z(dtype=torch.bool)  # ... by the time limit, not by capture
         self.starts = z(dtype=torch.bool)  # the episode began at this observation
         self.returns = z()
         self.advantages = z()
@@ -38,8 +39,10 @@ class RolloutStorage:
                 setattr(self, k, v.to(device))
         return self
 
-    def add(self, actor_obs, critic_obs, starts, action, mu, log_prob, value, reward, done):
+    def add(self, actor_obs, critic_obs, starts, action, mu, log_prob, value, reward, done,
+            timeout=False):  # fmt: skip
         t = self.t
+        self.timeouts[t] = timeout
         self.actor_obs[t] = actor_obs
         self.critic_obs[t] = critic_obs
         self.starts[t] = starts
@@ -55,14 +58,21 @@ class RolloutStorage:
         self.t = 0
         self.hidden0 = None
 
-    def compute_returns(self, last_value: Tensor, gamma: float, lam: float) -> None:
-        """GAE(lambda). Episodes end by capture or by the time limit; the critic sees the
-        time-to-go, so both are true terminals of its MDP and neither is bootstrapped."""
+    def compute_returns(
+        self, last_value: Tensor, gamma: float, lam: float, bootstrap_timeouts: bool = False
+    ) -> None:
+        """GAE(lambda). Episodes end by capture or by the time limit. The critic sees the
+        time-to-go, so both are true terminals of its MDP; bootstrap_timeouts adds
+        gamma V(s) to the reward of a time-out step as rsl_rl does, which treats the limit
+        as a cut of an endless game (learned faster: results/benchmarks/ppo_peers.md)."""
         adv = torch.zeros_like(last_value)
+        rewards = self.rewards
+        if bootstrap_timeouts:
+            rewards = rewards + gamma * self.values * self.timeouts
         for t in reversed(range(self.steps)):
             next_value = last_value if t == self.steps - 1 else self.values[t + 1]
             live = (~self.dones[t]).to(adv.dtype)
-            delta = self.rewards[t] + gamma * next_value * live - self.values[t]
+            delta = rewards[t] + gamma * next_value * live - self.values[t]
             adv = delta + gamma * lam * live * adv
             self.advantages[t] = adv
         self.returns.copy_(self.advantages + self.values)

@@ -149,13 +149,16 @@ class PPORun(loop.Training):
                 obs, reward, done, info = env.step(self.scale.to_command(a).to(env.dtype))
                 done = done.clone()
                 r = reward.float()
-                storage.add(ao, co, starts, a, mu, logp, value, r * self.cfg.reward_scale, done)
+                timeout = info["truncated"] & ~info["captured"]
+                storage.add(ao, co, starts, a, mu, logp, value, r * self.cfg.reward_scale, done,
+                            timeout)  # fmt: skip
                 stats.step(done, info["captured"], r)
                 prev = a.clamp(-1.0, 1.0) * (~done).unsqueeze(-1)
                 starts = done
             last_value = policy.value(build.critic(obs, prev).float())
         self.obs, self.hidden, self.prev, self.starts = obs, hidden, prev, starts
-        storage.compute_returns(last_value, self.cfg.ppo.gamma, self.cfg.ppo.lam)
+        p = self.cfg.ppo
+        storage.compute_returns(last_value, p.gamma, p.lam, p.bootstrap_timeouts)
         update = self.algo.update(storage, self.cpu_gen)
         return {**stats.row(), **update}
 
