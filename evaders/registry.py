@@ -8,21 +8,15 @@ from __future__ import annotations
 
 import contextlib
 import contextvars
-import importlib
 from collections.abc import Callable, Iterator
 from typing import Any
 
 from evaders.checks import ConfigError
+from hjreach.plugins import PluginError, is_plugin_name, load
 
 
 class UnknownNameError(ValueError):
     """An unregistered name was asked for."""
-
-
-def is_plugin_name(name: str) -> bool:
-    """The form of "package.module:ClassName" (nothing imported)."""
-    module, _, attr = name.partition(":")
-    return all(p.isidentifier() for p in module.split(".")) and attr.isidentifier()
 
 
 class Registry:
@@ -44,24 +38,11 @@ class Registry:
 
     def resolve(self, name: str) -> Callable[..., Any]:
         if ":" in name:
-            module_name, _, attr = name.partition(":")
-            if not is_plugin_name(name):
-                raise UnknownNameError(
-                    f"{self.kind} {name!r} is not 'package.module:ClassName' nor a known name "
-                    f"({', '.join(self.names())})"
-                )
             try:
-                module = importlib.import_module(module_name)
-            except ImportError as e:
-                raise UnknownNameError(
-                    f"cannot import module {module_name!r} for {self.kind} {name!r}: {e}"
-                ) from None
-            try:
-                return getattr(module, attr)
-            except AttributeError:
-                raise UnknownNameError(
-                    f"module {module_name!r} has no attribute {attr!r} (from {self.kind} {name!r})"
-                ) from None
+                return load(name, self.kind)
+            except PluginError as e:
+                known = f"; known names: {', '.join(self.names())}"
+                raise UnknownNameError(f"{e}{known}") from None
         try:
             return self._factories[name]
         except KeyError:

@@ -12,8 +12,9 @@ import time
 import numpy as np
 
 from hjreach import store
-from hjreach.dynamics import SYSTEMS, system_from_config
+from hjreach.dynamics import SYSTEMS, make_system, system_class
 from hjreach.grid import Grid
+from hjreach.plugins import path_of
 from hjreach.shapes import Cylinder
 from hjreach.solver import ACCURACIES, DISSIPATIONS, MODES, SolverSettings, time_to_reach
 
@@ -63,22 +64,40 @@ def _params(items: list[str]) -> dict:
     return out
 
 
+def _default_grid(game) -> Grid | None:
+    try:
+        return type(game).default_grid()
+    except NotImplementedError:
+        return None
+
+
 def build_solve(args):
-    game = system_from_config({"system": args.system, "params": _params(args.param)})
-    default = type(game).default_grid()
+    game = make_system(system_class(args.system), _params(args.param))
+    names = tuple(game.state_names)
+    default = _default_grid(game)
+    if default is None:
+        missing = [f for f, v in (("--shape", args.shape), ("--lo", args.lo), ("--hi", args.hi))
+                   if not v]  # fmt: skip
+        if missing:
+            raise ValueError(
+                f"system {args.system!r} has no default grid: give {', '.join(missing)} "
+                f"({len(names)} values each: {', '.join(names)})"
+            )
     shape = _ints(args.shape) if args.shape else default.shape
     lo = _floats(args.lo) if args.lo else default.lo
     hi = _floats(args.hi) if args.hi else default.hi
     for flag, given, got in (("--shape", args.shape, shape), ("--lo", args.lo, lo),
                              ("--hi", args.hi, hi)):  # fmt: skip
-        if len(got) != len(default.shape):
+        if len(got) != len(names):
             raise ValueError(
-                f"{flag} {given!r} needs {len(default.shape)} values, one per dimension "
-                f"({', '.join(default.names)})"
+                f"{flag} {given!r} needs {len(names)} values, one per dimension "
+                f"({', '.join(names)})"
             )
     if min(shape) < 3:
         raise ValueError(f"--shape {args.shape!r}: every dimension needs at least 3 points")
-    grid = Grid(lo, hi, shape, default.periodic, default.names, default.boundary)
+    periodic = tuple(d in game.periodic for d in range(len(names)))
+    boundary = default.boundary if default is not None else Grid.boundary
+    grid = Grid(lo, hi, shape, periodic, names, boundary)
     if not args.horizon > 0:
         raise ValueError(f"--horizon must be > 0, got {args.horizon}")
     if not 0 < args.save_every <= args.horizon:
@@ -118,8 +137,13 @@ def cmd_ls(args):
             ds = store.load(path)
             cfg = json.loads(ds.attrs["config"])
             shape = "x".join(str(s) for s in cfg["grid"]["shape"])
+            game = cfg["game"]
+            registered = SYSTEMS.get(game["system"])
+            who = game["system"]  # a user's class is shown by its path
+            if "class" in game and (registered is None or path_of(registered) != game["class"]):
+                who = game["class"]
             print(
-                f"{path.stem}  {cfg['game']['system']:<18} {shape:<12} T={ds.attrs['horizon']:g}s "
+                f"{path.stem}  {who:<18} {shape:<12} T={ds.attrs['horizon']:g}s "
                 f"{ds.attrs['scheme']}/{ds.attrs['integrator']}/{ds.attrs['dissipation']} "
                 f"{path.stat().st_size / 1e6:.1f} MB"
             )
@@ -211,7 +235,9 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--cache-dir", default=None, help="default: $HJREACH_CACHE or ./cache/hjreach")
     sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
     s = sub.add_parser("solve", help="solve a game (or find it in the cache)")
-    s.add_argument("--system", default="relative_unicycle", choices=sorted(SYSTEMS))
+    s.add_argument("--system", default="relative_unicycle", metavar="NAME|pkg.module:Class",
+                   help=f"a registered game ({', '.join(sorted(SYSTEMS))}) or a "
+                   "ControlAffineGame dataclass of yours (default relative_unicycle)")  # fmt: skip
     s.add_argument("--param", action="append", default=[], help="NAME=VALUE, repeatable")
     s.add_argument("--shape", help="points per dimension, e.g. 101,101,64")
     s.add_argument("--lo", help="lower bounds, e.g. -15,-15,-pi")

@@ -15,6 +15,7 @@ from typing import ClassVar
 
 import jax.numpy as jnp
 
+from hjreach.plugins import load, path_of
 from hjreach.sets import Ball, Box
 
 _TINY = 1e-30
@@ -56,8 +57,14 @@ class ControlAffineGame:
         raise NotImplementedError(f"{type(self).__name__} defines no default target")
 
     def to_config(self) -> dict:
+        """The game's identity in a solution's config and cache key: its class (so two
+        games that share a `name` never share an entry) and its parameters."""
         params = {f.name: getattr(self, f.name) for f in fields(self)} if _is_dc(self) else {}
-        return {"system": self.name, "params": params}
+        return {"system": self.name, "class": path_of(type(self)), "params": params}
+
+    @classmethod
+    def default_grid(cls):
+        raise NotImplementedError(f"{cls.__name__} defines no default grid")
 
     def players(self) -> list[tuple[str, list[list], Box | Ball, bool]]:
         """(name, matrix function, set, maximises) for the control and the disturbance."""
@@ -232,21 +239,61 @@ SYSTEMS: dict[str, type] = {}
 
 
 def register_system(cls):
-    SYSTEMS[cls.name] = cls
+    """Register a game class under its `name`; a second class under a taken name is an error
+    (re-running the same module's definition, as a reload does, replaces it)."""
+    name = cls.name
+    if not isinstance(name, str) or not name or ":" in name:
+        raise ValueError(f"{cls.__qualname__}.name must be a non-empty string without ':'")
+    old = SYSTEMS.get(name)
+    if old is not None and path_of(old) != path_of(cls):
+        raise ValueError(
+            f"system name {name!r} is taken by {path_of(old)}; give "
+            f"{path_of(cls)} another name"
+        )
+    SYSTEMS[name] = cls
     return cls
 
 
-def system_from_config(config: dict) -> ControlAffineGame:
-    name = config.get("system")
+def system_class(name: str, imported_only: bool = False) -> type:
+    """A registered system's class by name, or a game class by "package.module:Class"
+    (imported unless imported_only)."""
+    if ":" in name:
+        cls = load(name, "system", imported_only)
+        if not (isinstance(cls, type) and issubclass(cls, ControlAffineGame) and _is_dc(cls)):
+            raise ValueError(f"system {name!r} is not a ControlAffineGame dataclass")
+        return cls
     if name not in SYSTEMS:
-        raise ValueError(f"unknown system {name!r}; known: {', '.join(sorted(SYSTEMS))}")
-    cls = SYSTEMS[name]
-    params = dict(config.get("params", {}))
+        raise ValueError(
+            f"unknown system {name!r}; known: {', '.join(sorted(SYSTEMS))} "
+            "(or 'package.module:Class')"
+        )
+    return SYSTEMS[name]
+
+
+def system_from_config(config: dict) -> ControlAffineGame:
+    """The game a solution's config describes. Its class is found by "class" where given
+    (a user's game only if its module is already imported: reading a file runs no code),
+    else by registered name (configs from before classes were recorded)."""
+    name = config.get("system")
+    path = config.get("class")
+    if path is not None:
+        registered = SYSTEMS.get(name)
+        if registered is not None and path_of(registered) == path:
+            cls = registered
+        else:
+            cls = system_class(path, imported_only=True)
+    else:
+        cls = system_class(str(name))
+    return make_system(cls, config.get("params", {}))
+
+
+def make_system(cls: type, params: dict) -> ControlAffineGame:
+    """cls(**params), with unknown parameter names reported by name."""
     known = {f.name for f in fields(cls)}
     unknown = sorted(set(params) - known)
     if unknown:
         raise ValueError(
-            f"unknown parameter(s) {', '.join(map(repr, unknown))} for system {name!r}; "
-            f"known: {', '.join(sorted(known))}"
+            f"unknown parameter(s) {', '.join(map(repr, unknown))} for system {cls.name!r} "
+            f"({path_of(cls)}); known: {', '.join(sorted(known)) or 'none'}"
         )
     return cls(**params)

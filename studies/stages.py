@@ -23,7 +23,7 @@ EVAL_FILE = "eval.nc"
 #: results move while these stay (tests/golden/smoke.json holds the digests and versions).
 #: The tube's solve itself is versioned by hjreach.solver.FORMAT_VERSION, in hjreach's key.
 VERSIONS = {
-    "tube": 0,
+    "tube": 1,  # 1: the solution config names the game class (hjreach cache keys moved)
     "teacher": 1,  # 1: PPO clips actor and critic apart, bootstraps time-outs
     "marl": 1,  # 1: the same PPO change
     "student": 0,

@@ -124,7 +124,8 @@ def test_cli_solve_ls_show_plot_rm_verify(cache, tmp_path, capsys):
         (["--lo=2,2,-pi", "--hi=6,6,pi"], "outside the grid"),
         (["--param", "nonsense=1"], "unknown parameter"),
         (["--param", "evader_v_max=-1"], "evader_v_min"),
-        (["--system", "nope"], "invalid choice: 'nope'"),
+        (["--system", "nope"], "unknown system 'nope'"),
+        (["--system", "nope:Nope"], "cannot import module 'nope'"),
         (["--lo", "-15,-15,-pi"], "expected one argument"),
     ],
 )

@@ -1,0 +1,165 @@
+"""A game defined in a user's own file, solved from the command line (`--system
+pkg.module:Class`): its numbers against the exact solution, its own cache entry apart from a
+registered game of the same name, and ls / show / plot / the policy on it."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pytest
+
+from hjreach import HolonomicGame, register_system, store
+from hjreach.dynamics import system_from_config
+from hjreach.policy import GamePolicy
+
+USER_GAMES = textwrap.dedent(
+    """
+    from dataclasses import dataclass
+
+    from hjreach import Ball, ControlAffineGame, Cylinder, HolonomicGame
+
+
+    @dataclass(frozen=True)
+    class SlowChase(ControlAffineGame):
+        "Simple motion, in a user's file: pursuer speed b, evader speed a < b."
+        pursuer_speed: float = 1.0
+        evader_speed: float = 0.25
+        capture_radius: float = 0.5
+
+        name = "slow_chase"
+        state_names = ("x", "y")
+
+        def control_matrix(self, x):
+            return [[-1.0, 0.0], [0.0, -1.0]]
+
+        def disturbance_matrix(self, x):
+            return [[1.0, 0.0], [0.0, 1.0]]
+
+        @property
+        def control_set(self):
+            return Ball((0.0, 0.0), self.pursuer_speed)
+
+        @property
+        def disturbance_set(self):
+            return Ball((0.0, 0.0), self.evader_speed)
+
+        def default_target(self):
+            return Cylinder(center=(0.0, 0.0), radius=self.capture_radius, dims=(0, 1))
+
+
+    @dataclass(frozen=True)
+    class Twin(HolonomicGame):
+        "Named 'holonomic' like the registered game, but its evader moves twice as fast."
+
+        def disturbance_matrix(self, x):
+            return [[2.0, 0.0], [0.0, 2.0]]
+    """
+)
+GRID = ["--shape", "41,41", "--lo=-2,-2", "--hi=2,2"]
+RUN = ["--horizon", "1", "--save-every", "0.5", "--accuracy", "very_high", "--quiet"]
+
+
+@pytest.fixture
+def user_dir(tmp_path, monkeypatch):
+    (tmp_path / "my_games.py").write_text(USER_GAMES)
+    monkeypatch.syspath_prepend(str(tmp_path))
+    yield tmp_path
+    sys.modules.pop("my_games", None)
+
+
+def hjreach(cwd, *args) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(cwd), *sys.path])}
+    return subprocess.run(
+        [sys.executable, "-m", "hjreach", "--cache-dir", str(cwd / "cache"), *args],
+        cwd=cwd, env=env, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+
+
+def solved_key(out: subprocess.CompletedProcess) -> str:
+    assert out.returncode == 0, out.stderr
+    return out.stdout.split()[1]
+
+
+def band_error(ds, b: float, a: float, r: float = 0.5) -> float:
+    """max |V - V_exact| within 0.25 of the exact zero level set, V_exact = |x| - r - (b - a) tau
+    (tests/test_hj_oracle.py)."""
+    x, y = np.meshgrid(ds["x"].values, ds["y"].values, indexing="ij")
+    tau = ds["time_to_go"].values[:, None, None]
+    exact = np.hypot(x, y)[None] - r - (b - a) * tau
+    return float(np.abs(ds["value"].values - exact)[np.abs(exact) <= 0.25].max())
+
+
+def test_a_users_game_solves_from_the_cli_to_its_exact_tube(user_dir):
+    key = solved_key(hjreach(user_dir, "solve", "--system", "my_games:SlowChase", *GRID, *RUN))
+    ds = store.load(key, user_dir / "cache")
+    cfg = json.loads(ds.attrs["config"])
+    assert cfg["game"]["class"] == "my_games:SlowChase"
+    assert band_error(ds, 1.0, 0.25) < 0.01
+    # its parameters from the command line, and the numbers follow them
+    key2 = solved_key(hjreach(user_dir, "solve", "--system", "my_games:SlowChase",
+                              "--param", "evader_speed=0.5", *GRID, *RUN))  # fmt: skip
+    ds2 = store.load(key2, user_dir / "cache")
+    assert band_error(ds2, 1.0, 0.5) < 0.01
+    assert band_error(ds2, 1.0, 0.25) > 0.2  # a solve that ignored the parameter fails
+    # ls names the class, show prints the config, plot draws it
+    ls = hjreach(user_dir, "ls")
+    assert ls.returncode == 0 and f"{key}  my_games:SlowChase" in ls.stdout, ls.stdout
+    show = hjreach(user_dir, "show", key)
+    assert show.returncode == 0 and '"class": "my_games:SlowChase"' in show.stdout
+    png = user_dir / "slow.png"
+    assert hjreach(user_dir, "plot", key, "--out", str(png)).returncode == 0
+    assert png.stat().st_size > 10_000
+
+
+def test_a_user_class_that_shares_a_registered_name_has_its_own_entry(user_dir):
+    twin = solved_key(hjreach(user_dir, "solve", "--system", "my_games:Twin", *GRID, *RUN))
+    reg = solved_key(hjreach(user_dir, "solve", "--system", "holonomic", *GRID, *RUN))
+    assert twin != reg
+    a = store.load(twin, user_dir / "cache")
+    b = store.load(reg, user_dir / "cache")
+    assert band_error(a, 1.0, 1.0) < 0.01  # its evader: 2 x 0.5
+    assert band_error(b, 1.0, 0.5) < 0.01
+    # and registering it under the taken name is an error
+    import my_games
+
+    with pytest.raises(ValueError, match="'holonomic' is taken by hjreach"):
+        register_system(my_games.Twin)
+    assert register_system(HolonomicGame) is HolonomicGame  # the same class again is fine
+
+
+def test_a_users_solution_loads_only_once_its_module_is_imported(user_dir):
+    key = solved_key(hjreach(user_dir, "solve", "--system", "my_games:SlowChase", *GRID, *RUN))
+    ds = store.load(key, user_dir / "cache")
+    sys.modules.pop("my_games", None)
+    with pytest.raises(ValueError, match="not imported"):
+        system_from_config(json.loads(ds.attrs["config"])["game"])
+    assert "my_games" not in sys.modules  # reading the file ran none of the user's code
+    import my_games
+
+    policy = GamePolicy(ds)
+    assert type(policy.game) is my_games.SlowChase
+    states = np.array([[1.5, 0.0], [0.0, -1.2], [-1.0, 1.0]], np.float32)
+    u, d = policy.controls(states, 1.0)
+    unit = states / np.linalg.norm(states, axis=1, keepdims=True)
+    # x' = d - u: the pursuer closes straight in at full speed, the evader flees straight out
+    np.testing.assert_allclose(np.asarray(u), unit * 1.0, atol=0.05)
+    np.testing.assert_allclose(np.asarray(d), unit * 0.25, atol=0.05)
+
+
+def test_the_cli_names_what_is_wrong_with_a_system(user_dir):
+    for system, msg in (("my_games:Nope", "has no attribute 'Nope'"),
+                        ("no_such_module:Game", "cannot import module 'no_such_module'"),
+                        ("my_games:dataclass", "is not a ControlAffineGame"),
+                        ("unicycle", "unknown system 'unicycle'")):  # fmt: skip
+        out = hjreach(user_dir, "solve", "--system", system, *GRID, *RUN)
+        assert out.returncode == 2 and msg in out.stderr and "Traceback" not in out.stderr
+    out = hjreach(user_dir, "solve", "--system", "my_games:SlowChase", *RUN)
+    assert out.returncode == 2 and "no default grid: give --shape, --lo, --hi" in out.stderr
+    out = hjreach(user_dir, "solve", "--system", "my_games:SlowChase", "--param", "speed=1",
+                  *GRID, *RUN)  # fmt: skip
+    assert out.returncode == 2 and "unknown parameter(s) 'speed'" in out.stderr
