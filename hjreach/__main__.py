@@ -106,10 +106,13 @@ def build_solve(args):
     times = np.linspace(0.0, args.horizon, n + 1)
     target = game.default_target()
     if args.target_radius is not None:
+        if not isinstance(target, Cylinder):
+            raise ValueError(f"--target-radius needs a round target; this one is {target}")
         target = Cylinder(target.center, args.target_radius, target.dims)
-    for d, c in zip(target.dims, target.center, strict=True):
-        if not grid.lo[d] <= c <= grid.hi[d]:
-            raise ValueError(f"target centre {target.center} lies outside the grid")
+    if isinstance(target, Cylinder):
+        for d, c in zip(target.dims, target.center, strict=True):
+            if not grid.lo[d] <= c <= grid.hi[d]:
+                raise ValueError(f"target centre {target.center} lies outside the grid")
     settings = SolverSettings.with_accuracy(
         args.accuracy, dissipation=args.dissipation, cfl=args.cfl, mode=args.mode
     )
