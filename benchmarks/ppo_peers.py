@@ -446,7 +446,7 @@ def plot(runs: list[dict], path: Path, target: float) -> None:
             ax.set_ylim(0, 1.02)
             ax.grid(alpha=0.3)
         axes[1, 0].legend(fontsize=7, loc="lower right")
-        axes[1, 0].set_title("ablations: rsl_rl moved towards our PPO")
+        axes[1, 0].set_title("ablations: what differs, undone one at a time")
         axes[1, 1].set_xlim(0, 30)
         axes[1, 1].set_title("ablations, first 30 iterations")
     path.parent.mkdir(parents=True, exist_ok=True)
