@@ -53,7 +53,42 @@ class Holonomic(hj.ControlAndDisturbanceAffineDynamics):
         return jnp.eye(2)
 
 
+class LaggedUnicycle(hj.ControlAndDisturbanceAffineDynamics):
+    """The 5-D lagged game; its Lax-Friedrichs bounds are the game's own partial_bounds (the
+    same numerics as hjreach, where hj_reachability's generic bound is looser)."""
+
+    def __init__(self, game: hjreach.LaggedUnicycleGame):
+        self.game = game
+        u, d = game.control_set, game.disturbance_set
+        super().__init__(
+            "min",
+            "max",
+            hj.sets.Box(jnp.array(u.lo), jnp.array(u.hi)),
+            hj.sets.Box(jnp.array(d.lo), jnp.array(d.hi)),
+        )
+
+    def open_loop_dynamics(self, state, time):
+        px, py, _, v, w = state
+        k = 1.0 / self.game.tau
+        return jnp.array([-v + w * py, -w * px, -w, -k * v, -k * w])
+
+    def control_jacobian(self, state, time):
+        k = 1.0 / self.game.tau
+        return jnp.array([[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [k, 0.0], [0.0, k]])
+
+    def disturbance_jacobian(self, state, time):
+        theta = state[2]
+        return jnp.array(
+            [[jnp.cos(theta), 0.0], [jnp.sin(theta), 0.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0]]
+        )
+
+    def partial_max_magnitudes(self, state, time, value, grad_value_box):
+        return jnp.stack(self.game.partial_bounds(list(state)))
+
+
 def reference_dynamics(game):
+    if isinstance(game, hjreach.LaggedUnicycleGame):
+        return LaggedUnicycle(game)
     if isinstance(game, hjreach.RelativeUnicycleGame):
         return RelativeUnicycle(game)
     if isinstance(game, hjreach.HolonomicGame):
@@ -63,10 +98,15 @@ def reference_dynamics(game):
 
 def reference_grid(grid: hjreach.Grid):
     box = hj.sets.Box(np.array(grid.lo), np.array(grid.hi))
-    periodic = tuple(i for i, p in enumerate(grid.periodic) if p)
-    return hj.Grid.from_lattice_parameters_and_boundary_conditions(
-        box, grid.shape, periodic_dims=periodic if periodic else None
+    kinds = {
+        "extrapolate": hj.boundary_conditions.extrapolate,
+        "extrapolate_away_from_zero": hj.boundary_conditions.extrapolate_away_from_zero,
+    }
+    bcs = tuple(
+        hj.boundary_conditions.periodic if p else kinds[grid.boundary_of(i)]
+        for i, p in enumerate(grid.periodic)
     )
+    return hj.Grid.from_lattice_parameters_and_boundary_conditions(box, grid.shape, bcs)
 
 
 def reference_settings(accuracy: str, mode: str = "tube"):

@@ -13,7 +13,11 @@ from hjreach.solver import (  # noqa: E402
     solve,
     time_to_reach,
 )
-from hjreach.systems import HolonomicGame, RelativeUnicycleGame  # noqa: E402
+from hjreach.systems import (  # noqa: E402
+    HolonomicGame,
+    LaggedUnicycleGame,
+    RelativeUnicycleGame,
+)
 
 __all__ = [
     "ACCURACIES",
@@ -23,6 +27,7 @@ __all__ = [
     "Cylinder",
     "Grid",
     "HolonomicGame",
+    "LaggedUnicycleGame",
     "Rectangle",
     "RelativeUnicycleGame",
     "SolverDivergedError",

@@ -56,6 +56,13 @@ class ControlAffineGame:
     def default_target(self):
         raise NotImplementedError(f"{type(self).__name__} defines no default target")
 
+    def partial_bounds(self, x: Sequence) -> list | None:
+        """|dH/dp_i| bounded over every costate at the states x, for the global Lax-Friedrichs
+        dissipation and the CFL step; None (the default) takes the generic bound
+        |f_i| + sum_j |G_ij| max|u_j|. A game overrides it where it knows a tighter one (a
+        looser bound is safe but slower; a bound that is too tight is unstable)."""
+        return None
+
     def to_config(self) -> dict:
         """The game's identity in a solution's config and cache key: its class (so two
         games that share a `name` never share an entry) and its parameters."""
@@ -122,7 +129,11 @@ def hamiltonian(game: ControlAffineGame, x: Sequence, p: Sequence):
 
 
 def global_partial_bounds(game: ControlAffineGame, x: Sequence) -> list:
-    """|dH/dp_i| bounded over every costate: |f_i| + sum_j |G_ij| max|u_j| (Mitchell eq. 25)."""
+    """|dH/dp_i| bounded over every costate: the game's own partial_bounds, else
+    |f_i| + sum_j |G_ij| max|u_j| (Mitchell eq. 25)."""
+    own = game.partial_bounds(x)
+    if own is not None:
+        return own
     bounds = [jnp.abs(fi) if not isinstance(fi, float) else abs(fi) for fi in game.drift(x)]
     for _, matrix_fn, s, _ in game.players():
         g = matrix_fn(x)

@@ -43,8 +43,18 @@ class Grid:
                 raise ValueError(f"Grid: dimension {name!r} needs finite lo < hi, got [{a}, {b}]")
             if s < 3:
                 raise ValueError(f"Grid: dimension {name!r} needs at least 3 points, got {s}")
-        if self.boundary not in BOUNDARIES:
-            raise ValueError(f"Grid: boundary {self.boundary!r} is not one of {BOUNDARIES}")
+        # one boundary for every dimension, or one per dimension (a tuple)
+        kinds = (self.boundary,) if isinstance(self.boundary, str) else tuple(self.boundary)
+        if isinstance(self.boundary, str):
+            boundary = self.boundary
+        elif len(kinds) == n:
+            boundary = kinds
+        else:
+            raise ValueError(f"Grid: boundary {self.boundary!r} needs one entry per dimension")
+        for kind in kinds:
+            if kind not in BOUNDARIES:
+                raise ValueError(f"Grid: boundary {kind!r} is not one of {BOUNDARIES}")
+        object.__setattr__(self, "boundary", boundary)
         for attr, value in (("lo", lo), ("hi", hi), ("shape", shape), ("periodic", periodic)):
             object.__setattr__(self, attr, value)
         object.__setattr__(self, "names", names)
@@ -89,7 +99,7 @@ class Grid:
             "shape": list(self.shape),
             "periodic": list(self.periodic),
             "names": list(self.names),
-            "boundary": self.boundary,
+            "boundary": self.boundary if isinstance(self.boundary, str) else list(self.boundary),
         }
 
     @classmethod
@@ -102,6 +112,9 @@ class Grid:
             tuple(config.get("names", ())),
             config.get("boundary", "extrapolate_away_from_zero"),
         )
+
+    def boundary_of(self, axis: int) -> str:
+        return self.boundary if isinstance(self.boundary, str) else self.boundary[axis]
 
     # -- finite-difference support -------------------------------------------------------------
     def pad(self, values: jnp.ndarray, axis: int, width: int) -> jnp.ndarray:
@@ -117,7 +130,7 @@ class Grid:
         last, before = take(n - 1, n), take(n - 2, n - 1)
         dist = jnp.arange(1, width + 1, dtype=values.dtype)
         dist = dist.reshape([-1 if j == axis else 1 for j in range(values.ndim)])
-        if self.boundary == "extrapolate":
+        if self.boundary_of(axis) == "extrapolate":
             lo_step, hi_step = first - second, last - before
         else:
             lo_step = jnp.sign(first) * jnp.abs(second - first)
@@ -141,7 +154,7 @@ class Grid:
             return jnp.diff(wrapped, axis=axis) * inv_h
         first, second = take(0, 1), take(1, 2)
         last, before = take(n - 1, n), take(n - 2, n - 1)
-        if self.boundary == "extrapolate":
+        if self.boundary_of(axis) == "extrapolate":
             lo_step, hi_step = second - first, last - before
         else:
             lo_step = -jnp.sign(first) * jnp.abs(second - first)

@@ -21,3 +21,20 @@ def test_values_agree_to_float32_roundoff(accuracy):
     assert np.abs(ours - ref)[band].max() < 1e-3
     # The tube only grows, and the first slice is the target itself.
     assert np.all(np.diff(ours, axis=0) <= 1e-6)
+
+
+LAGGED = hjreach.LaggedUnicycleGame(tau=0.3)
+LAGGED_GRID = hjreach.LaggedUnicycleGame.default_grid((17, 17, 12, 7, 7), extent=5.0)
+
+
+@pytest.mark.parametrize("accuracy", ["low", "very_high"])
+def test_the_5d_lagged_game_agrees_with_the_reference(accuracy):
+    times = [0.0, 0.25, 0.5]
+    settings = hjreach.SolverSettings.with_accuracy(accuracy)
+    ours = hjreach.solve(LAGGED, LAGGED_GRID, times, settings=settings, progress=False)
+    ref = reference_solve(LAGGED, LAGGED_GRID, times, accuracy)
+    v = ours["value"].values
+    band = np.abs(ref) < 1
+    assert band[-1].sum() > 1000
+    assert np.abs(v - ref)[band].max() < 1e-3
+    assert np.abs(v[-1] - v[0]).max() > 0.3  # the tube moved: the comparison is not trivial

@@ -1,6 +1,7 @@
 """Worked games; each registers itself so a solution's attrs can rebuild it."""
 
 from hjreach.systems.holonomic import HolonomicGame
+from hjreach.systems.lagged_unicycle import LaggedUnicycleGame
 from hjreach.systems.relative_unicycle import RelativeUnicycleGame
 
-__all__ = ["HolonomicGame", "RelativeUnicycleGame"]
+__all__ = ["HolonomicGame", "LaggedUnicycleGame", "RelativeUnicycleGame"]

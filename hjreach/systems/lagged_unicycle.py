@@ -1,0 +1,118 @@
+"""The relative-unicycle game with a pursuer whose velocity follows its command through a lag.
+
+A legged pursuer's walking controller tracks velocity commands with a delay; to first order its
+body velocity (v_p, w_p) follows the command (u_v, u_w) as
+    v_p' = (u_v - v_p) / tau,  w_p' = (u_w - w_p) / tau.
+State x = (px, py, theta, v_p, w_p): the 3-D game's relative state (RelativeUnicycleGame) and
+the pursuer's current velocity. The pursuer (control, minimiser) commands (u_v, u_w) within the
+SPEC bounds; the evader (disturbance, maximiser) commands (v_e, w_e) directly:
+    px' = -v_p + v_e cos(theta) + w_p py,  py' = v_e sin(theta) - w_p px,
+    theta' = w_e - w_p.
+As tau -> 0 the velocity follows the command at once and the game becomes the 3-D one.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+
+from hjreach.dynamics import ControlAffineGame, register_system
+from hjreach.grid import Grid
+from hjreach.sets import Box
+from hjreach.shapes import Cylinder
+
+# A quadruped's walking controller tracks a velocity step with a time constant of a few tenths
+# of a second (legged_gym-style policies on Go1/A1-class robots reach ~63 % of a commanded step
+# in 0.2-0.4 s); 0.3 s is the middle of that range (README, "The lagged game").
+LEGGED_TAU = 0.3
+
+
+@register_system
+@dataclass(frozen=True)
+class LaggedUnicycleGame(ControlAffineGame):
+    pursuer_v_min: float = 0.0
+    pursuer_v_max: float = 3.0
+    pursuer_w_max: float = 2.0
+    evader_v_min: float = 0.0
+    evader_v_max: float = 2.5
+    evader_w_max: float = 2.0
+    capture_radius: float = 0.8
+    tau: float = LEGGED_TAU
+
+    name = "lagged_unicycle"
+    state_names = ("px", "py", "theta", "v_p", "w_p")
+    periodic = {2: 2 * math.pi}
+    control_mode = "min"
+    player_names = ("pursuer", "evader")
+
+    def __post_init__(self):
+        for lo, hi in (("pursuer_v_min", "pursuer_v_max"), ("evader_v_min", "evader_v_max")):
+            if not getattr(self, lo) <= getattr(self, hi):
+                raise ValueError(
+                    f"LaggedUnicycleGame: {lo}={getattr(self, lo)} must be <= "
+                    f"{hi}={getattr(self, hi)}"
+                )
+        for f in ("pursuer_w_max", "evader_w_max"):
+            if not getattr(self, f) >= 0:
+                raise ValueError(f"LaggedUnicycleGame: {f} must be >= 0, got {getattr(self, f)}")
+        for f in ("capture_radius", "tau"):
+            if not (getattr(self, f) > 0 and math.isfinite(getattr(self, f))):
+                raise ValueError(f"LaggedUnicycleGame: {f} must be > 0, got {getattr(self, f)}")
+
+    def drift(self, x):
+        px, py, _, v, w = x
+        k = 1.0 / self.tau
+        return [-v + w * py, -w * px, -w, -k * v, -k * w]
+
+    def control_matrix(self, x):
+        k = 1.0 / self.tau
+        return [[0.0, 0.0], [0.0, 0.0], [0.0, 0.0], [k, 0.0], [0.0, k]]
+
+    def disturbance_matrix(self, x):
+        theta = x[2]
+        return [[jnp.cos(theta), 0.0], [jnp.sin(theta), 0.0], [0.0, 1.0], [0.0, 0.0], [0.0, 0.0]]
+
+    def partial_bounds(self, x):
+        """|dH/dp_i| over every costate, tighter than the generic |f_i| + sum |G_ij| max|u_j|
+        in the velocity dimensions: |u - v| / tau <= (max u - min u) / tau on the grid, where
+        v stays within the command bounds."""
+        px, py, theta, v, w = x
+        ve, we = max(abs(self.evader_v_min), abs(self.evader_v_max)), self.evader_w_max
+        return [
+            jnp.abs(w * py - v) + ve * jnp.abs(jnp.cos(theta)),
+            jnp.abs(w * px) + ve * jnp.abs(jnp.sin(theta)),
+            jnp.abs(w) + we,
+            (self.pursuer_v_max - self.pursuer_v_min) / self.tau + 0.0 * v,
+            2.0 * self.pursuer_w_max / self.tau + 0.0 * w,
+        ]
+
+    @property
+    def control_set(self):
+        w = self.pursuer_w_max
+        return Box((self.pursuer_v_min, -w), (self.pursuer_v_max, w))
+
+    @property
+    def disturbance_set(self):
+        w = self.evader_w_max
+        return Box((self.evader_v_min, -w), (self.evader_v_max, w))
+
+    def default_target(self):
+        return Cylinder(center=(0.0, 0.0), radius=self.capture_radius, dims=(0, 1))
+
+    @staticmethod
+    def default_grid(shape=(51, 51, 32, 9, 9), extent=10.0, v=(0.0, 3.0), w_max=2.0) -> Grid:
+        """[-extent, extent]^2 x [-pi, pi) x [v_min, v_max] x [-w_max, w_max]: sized for a
+        2-core, 24 GiB machine (6.7 M points). The velocity axes span the command bounds, which
+        the lagged velocity never leaves; their edges extrapolate linearly, since the optimal
+        pursuer rides them (bang-bang) and the away-from-zero ghosts of the position axes would
+        make a faster pursuer look worse there."""
+        return Grid(
+            (-extent, -extent, -math.pi, v[0], -w_max),
+            (extent, extent, math.pi, v[1], w_max),
+            shape,
+            (False, False, True, False, False),
+            LaggedUnicycleGame.state_names,
+            ("extrapolate_away_from_zero",) * 3 + ("extrapolate",) * 2,
+        )
