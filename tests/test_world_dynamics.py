@@ -190,9 +190,13 @@ def test_legged_lag_is_first_order():
     alpha = 1 - math.exp(-0.2 / tau)
     for k in range(1, 6):
         env.step(torch.tensor([[3.0, 2.0]], dtype=torch.float64))
-        expected = 1 - (1 - alpha) ** k
-        np.testing.assert_allclose(env.u[0, 0, 0].item(), 3.0 * expected, rtol=1e-12)
-        np.testing.assert_allclose(env.u[1, 0, 0].item(), 2.0 * expected, rtol=1e-12)
+        expected = 1 - (1 - alpha) ** k  # the velocity at the end of step k
+        np.testing.assert_allclose(env.pursuer_velocity[0].numpy(), [3.0 * expected,
+                                   2.0 * expected], rtol=1e-12)  # fmt: skip
+        # applied (what the filter sees): its mean over the step
+        mean = 1 - (1 - alpha) ** (k - 1) * tau * alpha / 0.2
+        np.testing.assert_allclose(env.u[0, 0, 0].item(), 3.0 * mean, rtol=1e-12)
+        np.testing.assert_allclose(env.u[1, 0, 0].item(), 2.0 * mean, rtol=1e-12)
 
 
 @pytest.mark.parametrize("evader", ["random", "dubins", "straight", "fov-evader"])
@@ -301,3 +305,46 @@ def test_cuda_runs_and_matches_cpu_for_deterministic_evaders():
         assert obs.estimate.device.type == "cuda" and torch.isfinite(reward).all()
     ds = evaluate(["pure-pursuit-kf"], ["dubins"], n_ic=20, world=WorldConfig(device="cuda"))
     assert ds.sizes["ic"] == 20
+
+
+def _lagged_ode(commands, tau: float, dt: float = 0.2, fine: int = 2000) -> np.ndarray:
+    """The lagged unicycle x' = v cos th, y' = v sin th, th' = w, (v, w)' = (u - (v, w)) / tau
+    from rest, by RK4 with dt / fine steps: (steps, [x, y, th, v, w])."""
+
+    def f(s, u):
+        return np.array([s[3] * np.cos(s[2]), s[3] * np.sin(s[2]), s[4],
+                         (u[0] - s[3]) / tau, (u[1] - s[4]) / tau])  # fmt: skip
+
+    s, h, out = np.zeros(5), dt / fine, []
+    for u in commands:
+        for _ in range(fine):
+            k1 = f(s, u)
+            k2 = f(s + h / 2 * k1, u)
+            k3 = f(s + h / 2 * k2, u)
+            k4 = f(s + h * k3, u)
+            s = s + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out.append(s.copy())
+    return np.array(out)
+
+
+def test_the_lagged_pursuer_follows_the_lagged_games_ode():
+    """The world integrates the lag as hjreach.LaggedUnicycleGame models it: its velocity
+    exactly, its pose to second order in the substep (error / 4 per doubling)."""
+    rng = np.random.default_rng(0)
+    commands = np.stack([rng.uniform(0, 3, 10), rng.uniform(-2, 2, 10)], 1)
+    ref = _lagged_ode(commands, 0.3)
+    errors = []
+    for k in (2, 4):
+        cfg = WorldConfig(num_envs=1, lag_tau=0.3, lag_substeps=k, future_steps=0,
+                          dtype="float64", auto_reset=False, capture_radius=0.01,
+                          spawn_radius=(5.0, 6.0))  # fmt: skip
+        env = PursuitEvasionEnv(cfg, "straight")
+        env.reset()
+        rows = []
+        for u in commands:
+            env.step(torch.tensor(u[None]))
+            rows.append([*env.pursuer_state[0].tolist(), *env.pursuer_velocity[0].tolist()])
+        rows = np.array(rows)
+        np.testing.assert_allclose(rows[:, 3:], ref[:, 3:], atol=1e-9)
+        errors.append(np.abs(rows[:, :2] - ref[:, :2]).max())
+    assert errors[1] < 5e-4 and 3.0 < errors[0] / errors[1] < 5.0, errors

@@ -62,6 +62,7 @@ class WorldConfig:
     future_steps: int = 8  # privileged future length; 0 turns it off (faster)
     future_stride: int = 1  # steps between privileged future samples
     lag_tau: float = 0.0  # [s] legged-like first-order lag on pursuer commands; 0 = ideal
+    lag_substeps: int = 4  # arcs per step while the lagged velocity moves (lag_tau > 0)
     auto_reset: bool = True  # False: evaluation, each env stops once done
     stagger_start: bool = False  # spread the first episode's clocks so resets are not in lockstep
     seed: int = 0
@@ -90,6 +91,7 @@ class WorldConfig:
         check_int(c, "future_steps", self.future_steps, 0, 10_000)
         check_int(c, "future_stride", self.future_stride, 1, 10_000)
         check_number(c, "lag_tau", self.lag_tau, 0.0, math.inf)
+        check_int(c, "lag_substeps", self.lag_substeps, 1, 1000)
         check_choice(c, "dtype", self.dtype, tuple(DTYPES))
         check_int(c, "seed", self.seed, 0)
         try:
@@ -144,6 +146,19 @@ class Observation:
         return None if self.var is None else torch.diag_embed(self.var)
 
 
+class _LagWeights:
+    """Interpolation weights of the first-order lag over a substep h = dt / K and a step dt:
+    from v0 under a held command u, v(t) = u + (v0 - u) e^(-t / tau), so v(h) = lerp(v0, u,
+    1 - e^(-h / tau)) and its mean over [0, h] = lerp(v0, u, 1 - tau (1 - e^(-h / tau)) / h)."""
+
+    def __init__(self, cfg: WorldConfig):
+        tau, self.substeps = cfg.lag_tau, cfg.lag_substeps
+        self.h = cfg.dt / self.substeps
+        self.end_sub = -math.expm1(-self.h / tau)
+        self.mean_sub = 1.0 - tau * self.end_sub / self.h
+        self.mean_step = 1.0 + tau * math.expm1(-cfg.dt / tau) / cfg.dt
+
+
 class PursuitEvasionEnv:
     def __init__(
         self,
@@ -194,8 +209,9 @@ class PursuitEvasionEnv:
         bounds = [[cfg.pursuer.v, cfg.evader.v], [cfg.pursuer.w, cfg.evader.w]]
         b = torch.tensor(bounds, **kw)
         self._lo, self._hi = b[..., :1].contiguous(), b[..., 1:].contiguous()
-        self._alpha = 1.0 - math.exp(-cfg.dt / cfg.lag_tau) if cfg.lag_tau > 0 else 1.0
         self._vel = torch.zeros(2, n, **kw)  # lagged pursuer [v, w]
+        self._lag = _LagWeights(cfg) if cfg.lag_tau > 0 else None
+        self._cmd, self._vel0 = torch.zeros(2, n, **kw), torch.zeros(2, n, **kw)
         self._scratch = torch.zeros(4, 2, n, **kw)
         self._dxy = torch.zeros(2, n, **kw)
         self.distance2 = torch.zeros(n, **kw)
@@ -236,6 +252,12 @@ class PursuitEvasionEnv:
     @property
     def evader_state(self) -> Tensor:
         return self.pose[:, 1].T
+
+    @property
+    def pursuer_velocity(self) -> Tensor:
+        """(N, 2) the pursuer's current [v, w]: the lagged velocity at the end of the last step
+        where lag_tau > 0, else the last command applied (a view)."""
+        return (self._vel if self._lag is not None else self._up).T
 
     @property
     def rel(self) -> Tensor:
@@ -326,13 +348,13 @@ class PursuitEvasionEnv:
         self._up.copy_(action.T)
         self._ue.copy_(self.evader.act(self.evader_obs()).T)
         torch.clamp(u, self._lo, self._hi, out=u)
-        if cfg.lag_tau > 0:
-            self._vel.lerp_(self._up, self._alpha)
-            self._up.copy_(self._vel)
-        if not cfg.auto_reset:
-            u.mul_(~self.done)  # finished episodes stand still
-
-        self._integrate()
+        live = None if cfg.auto_reset else ~self.done  # finished episodes stand still
+        if self._lag is not None:
+            self._lagged_motion(live)
+        else:
+            if live is not None:
+                u.mul_(live)
+            self._integrate(cfg.dt)
 
         dx, dy, d2 = self._dx, self._dy, self.distance2
         torch.sub(self._xe, self._xp, out=dx)
@@ -370,9 +392,28 @@ class PursuitEvasionEnv:
         info = {"captured": self.captured, "truncated": self.truncated, "distance2": d2}
         return self.observation(), self.reward, self.done, info
 
-    def _integrate(self) -> None:
-        """Exact arc step for both agents in place (see evaders.unicycle.arc_step)."""
-        dt = self.config.dt
+    def _lagged_motion(self, live: Tensor | None) -> None:
+        """The step under the pursuer's first-order lag v' = (u - v) / tau, as the lagged game
+        (hjreach.LaggedUnicycleGame) has it: in lag_substeps arcs, each driven by the exact
+        mean of the lagged velocity over its span; then u holds the step's mean velocity (what
+        the filter and the views see as applied) and _vel the velocity at its end."""
+        lag, vel, cmd, up = self._lag, self._vel, self._cmd, self._up
+        cmd.copy_(up)
+        self._vel0.copy_(vel)
+        if live is not None:
+            self._ue.mul_(live)
+        for _ in range(lag.substeps):
+            torch.lerp(vel, cmd, lag.mean_sub, out=up)
+            vel.lerp_(cmd, lag.end_sub)
+            if live is not None:
+                up.mul_(live)
+            self._integrate(lag.h)
+        torch.lerp(self._vel0, cmd, lag.mean_step, out=up)
+        if live is not None:
+            up.mul_(live)
+
+    def _integrate(self, dt: float) -> None:
+        """Exact arc step of dt for both agents in place (see evaders.unicycle.arc_step)."""
         h, chord, mid, trig = self._scratch
         torch.mul(self._w, 0.5 * dt, out=h)
         torch.sin(h, out=chord).div_(h).nan_to_num_(nan=1.0)  # sinc; 0/0 only at w = 0
