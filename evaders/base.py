@@ -46,6 +46,7 @@ class WorldSpec:
     dtype: torch.dtype = torch.float32
     seed: int = 0
     capture_radius: float = 0.8
+    lag_tau: float = 0.0  # [s] the pursuer's velocity lag (the game evader then plays 5-D)
 
     @property
     def horizon_s(self) -> float:
@@ -64,15 +65,18 @@ class WorldSpec:
 class EvaderObs:
     """The evader's full observation; derived quantities are computed on first access only.
 
-    pursuer, evader: (N, 3) global states [x, y, theta]; step: (N,) integer step in the episode.
+    pursuer, evader: (N, 3) global states [x, y, theta]; step: (N,) integer step in the episode;
+    pursuer_velocity: (N, 2) the pursuer's current [v, w] (what the lagged game's evader reads).
     """
 
-    def __init__(self, pursuer: Tensor, evader: Tensor, step: Tensor, dt: float, horizon_s: float):
+    def __init__(self, pursuer: Tensor, evader: Tensor, step: Tensor, dt: float, horizon_s: float,
+                 pursuer_velocity: Tensor | None = None):  # fmt: skip
         self.pursuer = pursuer
         self.evader = evader
         self.step = step
         self.dt = dt
         self.horizon_s = horizon_s
+        self.pursuer_velocity = pursuer_velocity
 
     @cached_property
     def rel_pursuer(self) -> Tensor:
@@ -93,8 +97,9 @@ class EvaderObs:
         return self.horizon_s - self.time
 
     def advanced(self, evader: Tensor) -> EvaderObs:
-        """The observation one step later with the pursuer held where it is."""
-        return EvaderObs(self.pursuer, evader, self.step + 1, self.dt, self.horizon_s)
+        """The observation one step later with the pursuer held where it is (and at rest)."""
+        still = None if self.pursuer_velocity is None else torch.zeros_like(self.pursuer_velocity)
+        return EvaderObs(self.pursuer, evader, self.step + 1, self.dt, self.horizon_s, still)
 
 
 def as_indices(ids: Tensor | None, n: int, device: torch.device | str) -> Tensor:

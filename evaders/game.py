@@ -9,6 +9,10 @@ cost no table reads; with the JAX backend the fallback is applied in torch after
 reference, tests/test_world_game.py compares the two). A torch port of the lookup was tried
 and was 2-4x slower on this CPU than JAX: torch materialises (N, 16, 3) temporaries.
 
+Where the world's pursuer lags (WorldSpec.lag_tau > 0) the evader plays the 5-D lagged game
+(hjreach.LaggedUnicycleGame), whose state adds the pursuer's current velocity (EvaderObs.
+pursuer_velocity), on the JAX backend.
+
 Fallback off the grid: where |px| or |py| exceeds the grid's extent the tube says nothing
 useful (hjreach projects onto the box), so the evader flees radially at full speed, which is
 what the game prescribes far away. `in_grid` exposes the test.
@@ -41,6 +45,7 @@ class GameEvader(ReactiveEvader):
 
     def bind(self, spec: WorldSpec) -> None:
         super().bind(spec)
+        self.lagged = spec.lag_tau > 0
         self.hj, self.key = game_policy(
             spec.pursuer_limits,
             spec.limits,
@@ -48,9 +53,20 @@ class GameEvader(ReactiveEvader):
             spec.horizon_s,
             self.solve_config,
             self.progress,
+            spec.lag_tau,
         )
+        self.extent = self.solve_config.extent_for(spec.lag_tau)
 
-    def policy_fn(self, rel: Tensor, time_to_go: Tensor, dt: float) -> Tensor:
+    def policy_fn(self, rel: Tensor, time_to_go: Tensor, dt: float,
+                  pursuer_velocity: Tensor | None = None) -> Tensor:  # fmt: skip
+        """rel: the evader in the pursuer's frame; pursuer_velocity: the pursuer's [v, w],
+        which the lagged game's state carries (at rest where not given)."""
+        if self.lagged:
+            v = torch.zeros_like(rel[:, :2]) if pursuer_velocity is None else pursuer_velocity
+            x = torch.cat((rel, v.to(rel.dtype)), -1)
+            u = self.hj.evader(x, time_to_go.clamp(min=0.0)).to(rel.dtype)
+            inside = in_grid(rel, self.extent).unsqueeze(-1)
+            return torch.where(inside, u, flee_radially(rel, self.spec.limits, dt))
         if self.hj.fused is not None and rel.device.type == "cpu":
             lim = self.spec.limits
             x = rel.detach().to(torch.float32).contiguous().numpy()
@@ -64,4 +80,4 @@ class GameEvader(ReactiveEvader):
         return torch.where(inside, u, flee_radially(rel, self.spec.limits, dt))
 
     def policy(self, obs: EvaderObs) -> Tensor:
-        return self.policy_fn(obs.rel_evader, obs.time_to_go, obs.dt)
+        return self.policy_fn(obs.rel_evader, obs.time_to_go, obs.dt, obs.pursuer_velocity)

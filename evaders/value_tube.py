@@ -1,5 +1,6 @@
 """The value tube of the relative-unicycle game that every game agent reads: the game built from
-the world's bounds and capture radius, solved over the world's horizon T and cached on disk by
+the world's bounds and capture radius (the 5-D lagged game, hjreach.LaggedUnicycleGame, where
+the world's pursuer lags, lag_tau > 0), solved over the world's horizon T and cached on disk by
 hjreach (content-hashed; solved on first use, one to two minutes for the default 101 x 101 x 64
 grid on 2 cores), and kept in memory per process as a hjreach.policy.GamePolicy.
 
@@ -37,6 +38,14 @@ class GameSolveConfig:
     # GamePolicy's kernel: "fused" (numba, ~3x faster) or "jax"; they agree to round-off only,
     # so trained agents differ; the studies' presets name it, which puts it in their stage keys
     backend: str = "fused"
+    # the 5-D lagged game (worlds with lag_tau > 0): (px, py, theta, v_p, w_p) points and the
+    # px, py half-width; 6.7 M points fit a 2-core, 24 GiB machine (hjreach.LaggedUnicycleGame)
+    lag_shape: tuple[int, int, int, int, int] = (51, 51, 32, 9, 9)
+    lag_extent: float = 10.0
+
+    def extent_for(self, lag_tau: float) -> float:
+        """The half-width in px, py of the grid the game of a world with this lag is solved on."""
+        return self.lag_extent if lag_tau > 0 else self.extent
 
     def __post_init__(self) -> None:
         c = "GameSolveConfig"
@@ -46,6 +55,15 @@ class GameSolveConfig:
         for i, n in enumerate(shape):
             check_int(c, f"shape[{i}]", n, 5, 2001)
         object.__setattr__(self, "shape", shape)
+        lag_shape = tuple(self.lag_shape)
+        if len(lag_shape) != 5:
+            raise ConfigError(
+                f"{c}.lag_shape = {self.lag_shape!r} must be five integers (px, py, theta, v, w)"
+            )
+        for i, n in enumerate(lag_shape):
+            check_int(c, f"lag_shape[{i}]", n, 7, 2001)
+        object.__setattr__(self, "lag_shape", lag_shape)
+        check_number(c, "lag_extent", self.lag_extent, 0.0, 1e4, lo_open=True)
         check_number(c, "extent", self.extent, 0.0, 1e4, lo_open=True)
         check_number(c, "save_every", self.save_every, 0.0, 1e4, lo_open=True)
         check_choice(c, "accuracy", self.accuracy, ACCURACIES)
@@ -62,10 +80,13 @@ def _symmetric_w(who: str, limits: UnicycleLimits) -> float:
     return hi
 
 
-def make_game(pursuer: UnicycleLimits, evader: UnicycleLimits, capture_radius: float):
-    from hjreach import RelativeUnicycleGame
+def make_game(
+    pursuer: UnicycleLimits, evader: UnicycleLimits, capture_radius: float, lag_tau: float = 0.0
+):
+    """The 3-D game of the world's bounds, or the 5-D lagged game where the pursuer lags."""
+    from hjreach import LaggedUnicycleGame, RelativeUnicycleGame
 
-    return RelativeUnicycleGame(
+    params = dict(
         pursuer_v_min=pursuer.v[0],
         pursuer_v_max=pursuer.v[1],
         pursuer_w_max=_symmetric_w("pursuer", pursuer),
@@ -74,33 +95,42 @@ def make_game(pursuer: UnicycleLimits, evader: UnicycleLimits, capture_radius: f
         evader_w_max=_symmetric_w("evader", evader),
         capture_radius=capture_radius,
     )
+    if lag_tau > 0:
+        return LaggedUnicycleGame(tau=lag_tau, **params)
+    return RelativeUnicycleGame(**params)
+
+
+def make_grid(game, config: GameSolveConfig):
+    import hjreach
+
+    if isinstance(game, hjreach.LaggedUnicycleGame):
+        v, w = (game.pursuer_v_min, game.pursuer_v_max), game.pursuer_w_max
+        return game.default_grid(config.lag_shape, config.lag_extent, v, w)
+    e = config.extent
+    return hjreach.Grid(
+        (-e, -e, -math.pi), (e, e, math.pi), config.shape, (False, False, True), game.state_names
+    )
 
 
 _SOLVED: dict[tuple, tuple] = {}  # in-process memo: (GamePolicy, cache key, solution)
 
 
-def _solved(pursuer, evader, capture_radius, horizon_s, config, progress) -> tuple:
+def _solved(pursuer, evader, capture_radius, horizon_s, config, progress, lag_tau) -> tuple:
     memo = (
         pursuer,
         evader,
         float(capture_radius),
         float(horizon_s),
         tuple(sorted(asdict(config).items())),
+        float(lag_tau),
     )
     if memo not in _SOLVED:
         import hjreach
         from hjreach import store
         from hjreach.policy import GamePolicy
 
-        game = make_game(pursuer, evader, capture_radius)
-        e = config.extent
-        grid = hjreach.Grid(
-            (-e, -e, -math.pi),
-            (e, e, math.pi),
-            config.shape,
-            (False, False, True),
-            game.state_names,
-        )
+        game = make_game(pursuer, evader, capture_radius, lag_tau)
+        grid = make_grid(game, config)
         times = np.linspace(0.0, horizon_s, max(1, round(horizon_s / config.save_every)) + 1)
         settings = hjreach.SolverSettings.with_accuracy(
             config.accuracy, dissipation=config.dissipation
@@ -113,7 +143,7 @@ def _solved(pursuer, evader, capture_radius, horizon_s, config, progress) -> tup
             tie_tol=config.tie_tol,
             time_optimal=config.time_optimal,
             hold=config.hold or None,
-            backend=config.backend,
+            backend=config.backend if lag_tau == 0 else "jax",  # the fused kernel is 3-D
         )
         _SOLVED[memo] = (policy, key, ds)
     return _SOLVED[memo]
@@ -126,11 +156,14 @@ def game_policy(
     horizon_s: float,
     config: GameSolveConfig | None = None,
     progress: bool = True,
+    lag_tau: float = 0.0,
 ):
-    """(GamePolicy, cache key) for this game: from memory, else the disk cache, else solved."""
+    """(GamePolicy, cache key) for this game: from memory, else the disk cache, else solved.
+    lag_tau > 0: the 5-D lagged game, whose states carry the pursuer's velocity (v_p, w_p)."""
     policy, key, _ = _solved(
-        pursuer, evader, capture_radius, horizon_s, config or GameSolveConfig(), progress
-    )
+        pursuer, evader, capture_radius, horizon_s, config or GameSolveConfig(), progress,
+        lag_tau,
+    )  # fmt: skip
     return policy, key
 
 

@@ -167,10 +167,13 @@ def _add_hji(ds, ics, world, game_params):
     solve = {k: v for k, v in game_params.items() if k in GameSolveConfig.__dataclass_fields__}
     config = GameSolveConfig(**solve)
     policy, key = game_policy(
-        world.pursuer, world.evader, world.capture_radius, world.horizon_s, config, progress=False
-    )
+        world.pursuer, world.evader, world.capture_radius, world.horizon_s, config,
+        progress=False, lag_tau=world.lag_tau,
+    )  # fmt: skip
     x = ics.to(torch.float32)
-    t = policy.time_to_capture(x).double().numpy()
+    # a lagged pursuer starts every episode at rest: the 5-D game's state adds (v_p, w_p) = 0
+    state = torch.cat((x, torch.zeros(len(x), 2)), -1) if world.lag_tau > 0 else x
+    t = policy.time_to_capture(state).double().numpy()
     ds["hji_time"] = (
         "ic",
         np.where(np.isfinite(t), t, np.nan),
@@ -181,7 +184,7 @@ def _add_hji(ds, ics, world, game_params):
             "value_key": key,
         },
     )
-    ds["hji_in_grid"] = ("ic", in_grid(x, config.extent).numpy())
+    ds["hji_in_grid"] = ("ic", in_grid(x, config.extent_for(world.lag_tau)).numpy())
     ds["ratio_to_hji"] = ds.time_to_capture / ds.hji_time
     return ds
 

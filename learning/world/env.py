@@ -127,12 +127,15 @@ class Observation:
     time_to_go: T - t [s]; future: (N, K, 3) the evader's next K planned states in the pursuer's
     current frame (pursuer held still), or None; estimate / var / detected: the Kalman mean
     (N, 3), the covariance diagonal (N, 3) and this step's detection flags, or None without
-    sensing; cov: the full (N, 3, 3) covariance, built on access.
+    sensing; velocity: the pursuer's own current [v, w] (N, 2) (its lagged velocity where the
+    world has a lag); cov: the full (N, 3, 3) covariance, built on access.
     """
 
-    __slots__ = ("rel", "step", "time_to_go", "future", "estimate", "var", "detected")
+    __slots__ = ("rel", "step", "time_to_go", "future", "estimate", "var", "detected", "velocity")
 
-    def __init__(self, rel, step, time_to_go, future=None, estimate=None, var=None, detected=None):
+    def __init__(self, rel, step, time_to_go, future=None, estimate=None, var=None, detected=None,
+                 velocity=None):  # fmt: skip
+        self.velocity = velocity
         self.rel = rel
         self.step = step
         self.time_to_go = time_to_go
@@ -191,6 +194,7 @@ class PursuitEvasionEnv:
                 dtype=self.dtype,
                 seed=evader_seed,
                 capture_radius=cfg.capture_radius,
+                lag_tau=cfg.lag_tau,
             )
         )
 
@@ -242,6 +246,7 @@ class PursuitEvasionEnv:
         self._dx, self._dy = self._dxy[0], self._dxy[1]
         self._c, self._s = self._trig[0], self._trig[1]
         self._px, self._py, self._pth = self._rel_t[0], self._rel_t[1], self._rel_t[2]
+        self._pursuer_velocity = (self._vel if self._lag is not None else self._up).T
 
     # ------------------------------------------------------------------ views
     @property
@@ -257,7 +262,7 @@ class PursuitEvasionEnv:
     def pursuer_velocity(self) -> Tensor:
         """(N, 2) the pursuer's current [v, w]: the lagged velocity at the end of the last step
         where lag_tau > 0, else the last command applied (a view)."""
-        return (self._vel if self._lag is not None else self._up).T
+        return self._pursuer_velocity
 
     @property
     def rel(self) -> Tensor:
@@ -276,11 +281,14 @@ class PursuitEvasionEnv:
             self.step_count,
             self.config.dt,
             self.config.horizon_s,
+            self.pursuer_velocity,
         )
 
     def observation(self) -> Observation:
         if self.sensing is None:
-            return Observation(self.rel, self.step_count, self._ttg, self.future)
+            return Observation(
+                self.rel, self.step_count, self._ttg, self.future, velocity=self.pursuer_velocity
+            )
         return Observation(
             self.rel,
             self.step_count,
@@ -289,6 +297,7 @@ class PursuitEvasionEnv:
             self.kf.mean,
             self.kf.var,
             self.detector.visible,
+            self.pursuer_velocity,
         )
 
     # ------------------------------------------------------------------ reset
