@@ -120,6 +120,90 @@ def unicycle_rows(shape, extent, horizon, accuracies, repeats, with_reference=Tr
     return rows
 
 
+def lagged_rows(shape, extent, horizon, accuracies, repeats, ref_repeats=1) -> list[dict]:
+    """The 5-D lagged game against hj_reachability on a small grid, same numerics (its
+    partial bounds are the game's, benchmarks.hj_reference.LaggedUnicycle)."""
+    game = hjreach.LaggedUnicycleGame()
+    grid = hjreach.LaggedUnicycleGame.default_grid(shape, extent)
+    times = [0.0, horizon]
+    rows = []
+    for acc in accuracies:
+        settings = hjreach.SolverSettings.with_accuracy(acc)
+        hjreach.solve(game, grid, [0.0, 0.05], settings=settings, progress=False)  # compile
+        ours_s, sol = _best_of(
+            lambda s=settings: hjreach.solve(game, grid, times, settings=s, progress=False),
+            repeats,
+        )
+        steps = int(sol["steps"].values.sum())
+        reference_solve(game, grid, [0.0, 0.05], acc)
+        ref_s, ref = _best_of(lambda a=acc: reference_solve(game, grid, times, a), ref_repeats)
+        band = np.abs(ref[-1]) < 1
+        row = {
+            **_stamp(),
+            "case": "lagged_unicycle",
+            "accuracy": acc,
+            "grid": "x".join(map(str, shape)),
+            "extent_m": extent,
+            "horizon": horizon,
+            "steps": steps,
+            "ours_s": round(ours_s, 3),
+            "ours_ns_per_point_step": round(ours_s / steps / grid.size * 1e9, 2),
+            "reference_s": round(ref_s, 3),
+            "reference_ns_per_point_step": round(ref_s / steps / grid.size * 1e9, 2),
+            "speedup": round(ref_s / ours_s, 2),
+            "max_abs_diff": float(np.abs(sol["value"].values[-1] - ref[-1])[band].max()),
+        }
+        rows.append(row)
+        print(row, flush=True)
+    return rows
+
+
+LAGGED_DEFAULT = """
+import json, resource, time, numpy as np, hjreach
+from evaders.value_tube import GameSolveConfig
+c = GameSolveConfig()
+game = hjreach.LaggedUnicycleGame()
+grid = game.default_grid(c.lag_shape, c.lag_extent)
+settings = hjreach.SolverSettings.with_accuracy({accuracy!r})
+t = time.perf_counter()
+sol = hjreach.solve(game, grid, np.linspace(0.0, 20.0, 41), settings=settings, progress=False)
+solve_s = time.perf_counter() - t
+from hjreach.policy import GamePolicy
+policy = GamePolicy(sol, hold=0.2, backend="jax")
+print(json.dumps({{"solve_s": solve_s, "steps": int(sol["steps"].values.sum()),
+                  "points": grid.size, "grid": "x".join(map(str, grid.shape)),
+                  "tube_gb": sol["value"].nbytes / 1e9,
+                  "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6}}))
+"""
+
+
+def lagged_default_row(accuracy: str) -> dict:
+    """The default 5-D grid of the lagged world's agents (GameSolveConfig.lag_shape), 20 s,
+    every 0.5 s kept, and the policy built on it, in a fresh process: time and peak memory."""
+    import subprocess
+    import sys
+
+    out = subprocess.run(
+        [sys.executable, "-c", LAGGED_DEFAULT.format(accuracy=accuracy)],
+        capture_output=True, text=True, check=True,
+    )  # fmt: skip
+    r = json.loads(out.stdout.strip().splitlines()[-1])
+    row = {
+        **_stamp(),
+        "case": "lagged_unicycle_default",
+        "accuracy": accuracy,
+        "grid": r["grid"],
+        "horizon": 20.0,
+        "steps": r["steps"],
+        "ours_s": round(r["solve_s"], 1),
+        "ours_ns_per_point_step": round(r["solve_s"] / r["steps"] / r["points"] * 1e9, 2),
+        "tube_gb": round(r["tube_gb"], 2),
+        "peak_rss_gb": round(r["peak_rss_gb"], 2),
+    }
+    print(row, flush=True)
+    return row
+
+
 def oracle_error(game, grid, values, tau):
     exact = game.exact_value(grid.states(), tau)
     band = np.abs(exact) <= 0.25
@@ -238,6 +322,35 @@ def markdown(rows, peak, peak_text) -> str:
                 else "Reference not run (about 31 minutes here); pass --large-reference."
             ),
         ]
+    lag = [r for r in rows if r["case"] == "lagged_unicycle"]
+    lag_default = [r for r in rows if r["case"] == "lagged_unicycle_default"]
+    if lag or lag_default:
+        lines += [
+            "",
+            "## The 5-D lagged game (hjreach.LaggedUnicycleGame, tau = 0.3 s)",
+            "",
+            "| accuracy | grid | horizon [s] | steps | ours [s] | reference [s] | speedup | ours "
+            "ns/pt/step | ref ns/pt/step | max abs diff | load avg |",
+            "|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in sorted(lag, key=lambda r: order.index(r["accuracy"])):
+            lines.append(
+                f"| {r['accuracy']} | {r['grid']} | {r['horizon']:g} | {r['steps']} | "
+                f"{r['ours_s']:.2f} | {r['reference_s']:.2f} | **{r['speedup']:.1f}x** | "
+                f"{r['ours_ns_per_point_step']:.1f} | {r['reference_ns_per_point_step']:.1f} | "
+                f"{r['max_abs_diff']:.1e} | {r.get('load_avg', float('nan')):.1f} |"
+            )
+        for r in lag_default:
+            lines += [
+                "",
+                f"Default grid of the lagged world's agents, {r['grid']} (GameSolveConfig."
+                f"lag_shape) over +-10 m, {r['horizon']:g} s kept every 0.5 s, {r['accuracy']}: "
+                f"**{r['ours_s'] / 60:.1f} min** ({r['steps']} steps, "
+                f"{r['ours_ns_per_point_step']:.1f} ns per point per step); the tube is "
+                f"{r['tube_gb']:.1f} GB, and the process that solved it and built the policy on "
+                f"it peaked at **{r['peak_rss_gb']:.1f} GB** resident (load avg "
+                f"{r.get('load_avg', float('nan')):.1f}).",
+            ]
     if acc_rows:
         lines += [
             "",
@@ -314,12 +427,30 @@ def main(argv=None):
     p.add_argument(
         "--update", action="store_true", help="replace only the re-measured rows of the table"
     )
+    p.add_argument("--lagged", action="store_true",
+                   help="only the 5-D lagged game: --lagged-shape vs the reference, and the "
+                   "default grid with its peak memory")  # fmt: skip
+    p.add_argument("--lagged-shape", default="21,21,16,9,9")
+    p.add_argument("--lagged-horizon", type=float, default=2.0)
+    p.add_argument("--lagged-default-accuracy", default="high")
     args = p.parse_args(argv)
     import sys
 
     ARGS = " ".join(sys.argv[1:] if argv is None else argv)
     shape = tuple(int(s) for s in args.shape.split(","))
     peak, peak_text = peak_gflops()
+    if args.lagged:
+        lag_shape = tuple(int(s) for s in args.lagged_shape.split(","))
+        rows = lagged_rows(lag_shape, 6.0, args.lagged_horizon, args.accuracies.split(","),
+                           args.repeats, args.reference_repeats)  # fmt: skip
+        if args.lagged_default_accuracy:
+            rows.append(lagged_default_row(args.lagged_default_accuracy))
+        path = report.RESULTS / f"{args.out_name}.json"
+        if path.exists():
+            rows = merge(json.loads(path.read_text()), rows)
+        report.write(args.out_name, rows, markdown(rows, peak, peak_text))
+        print(f"wrote {report.RESULTS / (args.out_name + '.md')}")
+        return
     uni = unicycle_rows(
         shape,
         args.extent,
