@@ -38,6 +38,8 @@ register("pure-pursuit", PurePursuit)
 register("pure-pursuit-kf", lambda **kw: PurePursuit(source="estimate", **kw))
 register("game", GamePursuer)
 register("game-kf", lambda **kw: GamePursuer(source="estimate", **kw))
+# the 3-D game even where the world's pursuer lags: the game pursuer that ignores its lag
+register("game-ideal", lambda **kw: GamePursuer(model="ideal", **kw))
 register("random-action", RandomAction)
 # learned pursuers: params checkpoint=PATH (and field, the name errors give it)
 register("teacher", TeacherPursuer.load)

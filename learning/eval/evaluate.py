@@ -323,6 +323,20 @@ def _param(text: str):
         return name, key, value
 
 
+def _world_override(text: str) -> tuple[str, object]:
+    key, sep, value = text.partition("=")
+    fields = WorldConfig.__dataclass_fields__
+    if not sep or key not in fields or key in ("num_envs", "seed", "auto_reset"):
+        raise argparse.ArgumentTypeError(
+            f"{text!r} is not KEY=VALUE of a WorldConfig field "
+            f"({', '.join(f for f in fields if f not in ('num_envs', 'seed', 'auto_reset'))})"
+        )
+    try:
+        return key, json.loads(value)
+    except json.JSONDecodeError:
+        return key, value
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     ap = OneLineParser(prog="python -m learning.evaluate", description=__doc__.split("\n\n")[0])
     ap.add_argument("--pursuers", type=_names, default=["pure-pursuit"])
@@ -334,6 +348,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument("--clairvoyant", action="store_true", help="add the CasADi intercept bound")
     ap.add_argument("--hji", action="store_true", help="add the HJI game's time to capture")
     ap.add_argument("--no-sensing", action="store_true", help="no camera or Kalman filter")
+    ap.add_argument("--world", action="append", default=[], type=_world_override,
+                    metavar="KEY=VALUE",
+                    help="a WorldConfig field, e.g. lag_tau=0.3 (VALUE read as JSON); "
+                    "repeatable")  # fmt: skip
     ap.add_argument(
         "--param",
         action="append",
@@ -361,11 +379,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 raise ValueError(
                     f"--param {key!r}: {name!r} is not among the pursuers or evaders evaluated"
                 )
+        world = WorldConfig(**dict(args.world)) if args.world else None
         ds = evaluate(
             args.pursuers,
             args.evaders,
             args.ics,
             args.seed,
+            world=world,
             sensing=None if args.no_sensing else SensingConfig(),
             trajectories=args.trajectories,
             clairvoyant=args.clairvoyant,
