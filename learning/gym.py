@@ -85,79 +85,78 @@ def _world(num_envs: int, seed: int, privileged: bool, world: dict | None,
     return WorldConfig(num_envs=num_envs, seed=seed, auto_reset=auto_reset, **kw)
 
 
-@numba.njit(cache=True)
-def _final_rows(done, pose, steps, inv_scale, dt_t):  # pragma: no cover - compiled
-    """The true-state observation of the done rows from their poses (before their reset), the
-    rows and the done mask."""
-    ids = np.flatnonzero(done)
-    f = np.empty((ids.size, 5), np.float32)
-    for k in range(ids.size):
-        j = ids[k]
-        tp = pose[2, 0, j]
-        dx, dy, dth = (
-            pose[0, 1, j] - pose[0, 0, j],
-            pose[1, 1, j] - pose[1, 0, j],
-            pose[2, 1, j] - tp,
-        )
-        c, s = math.cos(tp), math.sin(tp)
-        f[k, 0] = (c * dx + s * dy) * inv_scale
-        f[k, 1] = (c * dy - s * dx) * inv_scale
-        f[k, 2] = math.sin(dth)  # sin and cos need no wrap of the angle
-        f[k, 3] = math.cos(dth)
-        f[k, 4] = 1.0 - steps[j] * dt_t
-    return ids, f, done.copy()
-
-
-@numba.njit(cache=True)
-def _observe(rel, ttg, reward, captured, truncated, inv_scale, inv_t):  # pragma: no cover
-    """The batch's observation (but its sin and cos, which numpy's vector loops do ~5x
-    faster), reward and flags, copied out of the world's buffers."""
-    n = ttg.size
+@numba.njit(cache=True, fastmath=True)
+def _observe(px, py, sin_th, cos_th, steps, reward, captured, truncated, done, pre_pose, pre_steps,
+             inv_scale, dt_t):  # fmt: skip  # pragma: no cover - compiled
+    """One step's outputs copied out of the world's buffers: the observation, reward and flags
+    of every environment, the final observation of the rows that finished, from their poses
+    (pre_pose (3, 2, k)) and steps saved just before the world reset them, and the done mask."""
+    n = steps.size
     obs = np.empty((n, 5), np.float32)
     r = np.empty(n, np.float32)
     term = np.empty(n, np.bool_)
     trunc = np.empty(n, np.bool_)
     for j in range(n):
-        obs[j, 0] = rel[j, 0] * inv_scale
-        obs[j, 1] = rel[j, 1] * inv_scale
-        obs[j, 4] = ttg[j] * inv_t
+        obs[j, 0] = px[j] * inv_scale
+        obs[j, 1] = py[j] * inv_scale
+        obs[j, 2] = sin_th[j]
+        obs[j, 3] = cos_th[j]
+        obs[j, 4] = 1.0 - steps[j] * dt_t
+    for j in range(n):
         r[j] = reward[j]
         term[j] = captured[j]
-        trunc[j] = truncated[j] and not captured[j]
-    return obs, r, term, trunc
+        trunc[j] = truncated[j] & ~captured[j]
+    final = np.empty((pre_steps.size, 5), np.float32)
+    for k in range(pre_steps.size):
+        tp = pre_pose[2, 0, k]
+        dx, dy = pre_pose[0, 1, k] - pre_pose[0, 0, k], pre_pose[1, 1, k] - pre_pose[1, 0, k]
+        c, s = math.cos(tp), math.sin(tp)
+        final[k, 0] = (c * dx + s * dy) * inv_scale
+        final[k, 1] = (c * dy - s * dx) * inv_scale
+        final[k, 2] = math.sin(pre_pose[2, 1, k] - tp)  # sin and cos need no wrap of the angle
+        final[k, 3] = math.cos(pre_pose[2, 1, k] - tp)
+        final[k, 4] = 1.0 - pre_steps[k] * dt_t
+    return obs, r, term, trunc, final, done.copy()
 
 
 class _TrueStateWriter:
-    """PursuerView.features without sensing or privileged future, written by two compiled
-    loops over views of the world's buffers, and the final observation of the environments
-    the world resets itself, read from their poses just before the reset (tests/test_gym.py
-    checks both against PursuerView.features). It exists because every numpy or torch call
-    after a world step costs microseconds, and at 4096 environments the ~40 calls of the
-    plain path made the adapter half as fast as the world (results/benchmarks/gym.md)."""
+    """PursuerView.features without sensing or privileged future, copied by one compiled loop
+    out of views of the world's buffers, with the final observation of the environments the
+    world resets itself, from their poses saved just before the reset (tests/test_gym.py
+    checks both against the world). It exists because every numpy or torch call after a
+    world step costs microseconds, and at 4096 environments the ~40 calls of the plain path
+    made the adapter half as fast as the world (results/benchmarks/gym.md)."""
 
     def __init__(self, env: PursuitEvasionEnv):
         self.env = env
-        views = (env.rel, env.observation().time_to_go, env.reward, env.captured, env.truncated)
-        self.views = tuple(t.numpy() for t in views)  # updated in place by every step
-        self.pose, self.steps, self.done = (
-            env.pose.numpy(),
-            env.step_count.numpy(),
-            env.done.numpy(),
-        )
-        self.inv_t = 1.0 / env.config.horizon_s
-        self.dt_t = env.config.dt / env.config.horizon_s
-        self.final: tuple | None = None  # (rows, their observations, mask) of this step
+        # views of the world's buffers, updated in place: px, py, theta rows of env.rel
+        self.px, self.py, self.th = (env.rel[:, i].numpy() for i in range(3))
+        self.pose, self.steps = env.pose.numpy(), env.step_count.numpy()
+        self.flags = tuple(t.numpy() for t in (env.reward, env.captured, env.truncated, env.done))
+        self.sin, self.cos = np.empty_like(self.th), np.empty_like(self.th)
+        self.consts = (1.0 / POS_SCALE, env.config.dt / env.config.horizon_s)
+        self.none = (np.empty(0, np.int64), np.empty((3, 2, 0), self.pose.dtype),
+                     np.empty(0, self.steps.dtype))  # fmt: skip
+        self.rows, self.pre_pose, self.pre_steps = self.none
         env.before_reset = self.keep_final
 
-    def observe(self):
-        obs, r, term, trunc = _observe(*self.views, 1.0 / POS_SCALE, self.inv_t)
-        th = self.views[0][:, 2]
-        np.sin(th, out=obs[:, 2])
-        np.cos(th, out=obs[:, 3])
-        return obs, r, term, trunc
-
     def keep_final(self, ids: torch.Tensor) -> None:
-        self.final = _final_rows(self.done, self.pose, self.steps, 1.0 / POS_SCALE, self.dt_t)
+        rows = self.rows = ids.numpy()
+        self.pre_pose, self.pre_steps = self.pose[:, :, rows], self.steps[rows]
+
+    def step(self, action) -> tuple:
+        """(obs, reward, terminated, truncated, (rows, final obs, done mask) or None)."""
+        self.rows, self.pre_pose, self.pre_steps = self.none
+        # torch.inference_mode()'s own guard, without its Python wrapper (~5 us a step here)
+        with torch._C._InferenceMode(True):
+            self.env.advance(torch.from_numpy(action))
+        np.sin(self.th, out=self.sin)
+        np.cos(self.th, out=self.cos)
+        obs, r, term, trunc, final, mask = _observe(
+            self.px, self.py, self.sin, self.cos, self.steps, *self.flags, self.pre_pose,
+            self.pre_steps, *self.consts,
+        )  # fmt: skip
+        return obs, r, term, trunc, ((self.rows, final, mask) if self.rows.size else None)
 
 
 class _Batch:
@@ -209,11 +208,7 @@ class _Batch:
         return out, reward, captured, truncated, final
 
     def _fast_step(self, action):
-        w = self.writer
-        w.final = None
-        with torch.inference_mode():
-            self.env.step(torch.from_numpy(_commands(action, self.n)))
-        return (*w.observe(), w.final)
+        return self.writer.step(_commands(action, self.n))
 
 
 def _commands(action, n: int) -> np.ndarray:
@@ -274,7 +269,11 @@ class PursuitVectorEnv(VectorEnv):
         return self._b.start(int(self.np_random.integers(2**31)), autoreset=True), {}
 
     def step(self, actions):
-        obs, r, term, trunc, final = self._b.step(actions)
+        w = self._b.writer
+        if w is not None:
+            obs, r, term, trunc, final = w.step(_commands(actions, self.num_envs))
+        else:
+            obs, r, term, trunc, final = self._b.step(actions)
         infos: dict[str, Any] = {}
         if final is not None and final[0].size:
             rows, last, mask = final

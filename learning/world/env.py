@@ -352,6 +352,15 @@ class PursuitEvasionEnv:
         Returns (obs, reward, done, info); info holds 'captured', 'truncated' (the terminal flags
         of the episode that just ended, before any automatic reset) and 'distance2'.
         """
+        self.advance(action)
+        self._observe_extras()
+        info = {"captured": self.captured, "truncated": self.truncated, "distance2": self.distance2}
+        return self.observation(), self.reward, self.done, info
+
+    def advance(self, action: Tensor) -> None:
+        """step() without its returns or the observation's extras (time to go, privileged
+        future), which stay stale: for a caller that reads the state, rewards and flags from
+        the buffers itself (the Gymnasium adapter's fast path)."""
         cfg = self.config
         u = self.u
         self._up.copy_(action.T)
@@ -397,9 +406,6 @@ class PursuitEvasionEnv:
             self._reset_ids(ids)
         if reset or self.sensing is None:
             self._relative(recompute_offsets=reset)
-        self._observe_extras()
-        info = {"captured": self.captured, "truncated": self.truncated, "distance2": d2}
-        return self.observation(), self.reward, self.done, info
 
     def _lagged_motion(self, live: Tensor | None) -> None:
         """The step under the pursuer's first-order lag v' = (u - v) / tau, as the lagged game
