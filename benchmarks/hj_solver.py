@@ -159,27 +159,26 @@ def lagged_rows(shape, extent, horizon, accuracies, repeats, ref_repeats=1) -> l
 
 
 LAGGED_DEFAULT = """
-import json, resource, time, numpy as np, hjreach
-from evaders.value_tube import GameSolveConfig
-c = GameSolveConfig()
-game = hjreach.LaggedUnicycleGame()
-grid = game.default_grid(c.lag_shape, c.lag_extent)
-settings = hjreach.SolverSettings.with_accuracy({accuracy!r})
+import json, resource, time
+from evaders.unicycle import EVADER_LIMITS, PURSUER_LIMITS
+from evaders.value_tube import GameSolveConfig, _solved
+from hjreach import LEGGED_TAU
+c = GameSolveConfig(accuracy={accuracy!r})
 t = time.perf_counter()
-sol = hjreach.solve(game, grid, np.linspace(0.0, 20.0, 41), settings=settings, progress=False)
-solve_s = time.perf_counter() - t
-from hjreach.policy import GamePolicy
-policy = GamePolicy(sol, hold=0.2, backend="jax")
-print(json.dumps({{"solve_s": solve_s, "steps": int(sol["steps"].values.sum()),
-                  "points": grid.size, "grid": "x".join(map(str, grid.shape)),
-                  "tube_gb": sol["value"].nbytes / 1e9,
+policy, key, sol = _solved(PURSUER_LIMITS, EVADER_LIMITS, 0.8, 20.0, c, False, LEGGED_TAU)
+print(json.dumps({{"solve_s": float(sol.attrs["solve_seconds"]), "key": key,
+                  "with_policy_s": time.perf_counter() - t,
+                  "steps": int(sol["steps"].values.sum()), "points": policy.grid.size,
+                  "grid": "x".join(map(str, policy.grid.shape)),
+                  "extent": c.lag_extent, "tube_gb": sol["value"].nbytes / 1e9,
                   "peak_rss_gb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1e6}}))
 """
 
 
 def lagged_default_row(accuracy: str) -> dict:
-    """The default 5-D grid of the lagged world's agents (GameSolveConfig.lag_shape), 20 s,
-    every 0.5 s kept, and the policy built on it, in a fresh process: time and peak memory."""
+    """The default 5-D tube of the lagged world's agents (GameSolveConfig.lag_shape), 20 s,
+    every 0.5 s kept, solved into the value cache ($HJREACH_CACHE) as the agents do, and the
+    policy built on it, in a fresh process: time and peak memory."""
     import subprocess
     import sys
 
@@ -197,6 +196,8 @@ def lagged_default_row(accuracy: str) -> dict:
         "steps": r["steps"],
         "ours_s": round(r["solve_s"], 1),
         "ours_ns_per_point_step": round(r["solve_s"] / r["steps"] / r["points"] * 1e9, 2),
+        "extent_m": r["extent"],
+        "key": r["key"],
         "tube_gb": round(r["tube_gb"], 2),
         "peak_rss_gb": round(r["peak_rss_gb"], 2),
     }
@@ -344,7 +345,8 @@ def markdown(rows, peak, peak_text) -> str:
             lines += [
                 "",
                 f"Default grid of the lagged world's agents, {r['grid']} (GameSolveConfig."
-                f"lag_shape) over +-10 m, {r['horizon']:g} s kept every 0.5 s, {r['accuracy']}: "
+                f"lag_shape) over +-{r['extent_m']:g} m, {r['horizon']:g} s kept every 0.5 s, "
+                f"{r['accuracy']}: "
                 f"**{r['ours_s'] / 60:.1f} min** ({r['steps']} steps, "
                 f"{r['ours_ns_per_point_step']:.1f} ns per point per step); the tube is "
                 f"{r['tube_gb']:.1f} GB, and the process that solved it and built the policy on "

@@ -39,9 +39,11 @@ class GameSolveConfig:
     # so trained agents differ; the studies' presets name it, which puts it in their stage keys
     backend: str = "fused"
     # the 5-D lagged game (worlds with lag_tau > 0): (px, py, theta, v_p, w_p) points and the
-    # px, py half-width; 6.7 M points fit a 2-core, 24 GiB machine (hjreach.LaggedUnicycleGame)
-    lag_shape: tuple[int, int, int, int, int] = (51, 51, 32, 9, 9)
-    lag_extent: float = 10.0
+    # px, py half-width. 2.0 M points (0.4 m, 0.26 rad, 0.5 m/s, 0.67 rad/s) solve 20 s at
+    # very_high in under 15 minutes on 2 cores; 51 x 51 x 32 x 9 x 9 would take ~32
+    # (results/benchmarks/hj_solver.md)
+    lag_shape: tuple[int, int, int, int, int] = (41, 41, 24, 7, 7)
+    lag_extent: float = 8.0
 
     def extent_for(self, lag_tau: float) -> float:
         """The half-width in px, py of the grid the game of a world with this lag is solved on."""

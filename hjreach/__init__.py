@@ -18,6 +18,7 @@ from hjreach.systems import (  # noqa: E402
     LaggedUnicycleGame,
     RelativeUnicycleGame,
 )
+from hjreach.systems.lagged_unicycle import LEGGED_TAU  # noqa: E402
 
 __all__ = [
     "ACCURACIES",
@@ -27,6 +28,7 @@ __all__ = [
     "Cylinder",
     "Grid",
     "HolonomicGame",
+    "LEGGED_TAU",
     "LaggedUnicycleGame",
     "Rectangle",
     "RelativeUnicycleGame",

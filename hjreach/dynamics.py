@@ -258,8 +258,7 @@ def register_system(cls):
     old = SYSTEMS.get(name)
     if old is not None and path_of(old) != path_of(cls):
         raise ValueError(
-            f"system name {name!r} is taken by {path_of(old)}; give "
-            f"{path_of(cls)} another name"
+            f"system name {name!r} is taken by {path_of(old)}; give {path_of(cls)} another name"
         )
     SYSTEMS[name] = cls
     return cls

@@ -102,10 +102,11 @@ class LaggedUnicycleGame(ControlAffineGame):
         return Cylinder(center=(0.0, 0.0), radius=self.capture_radius, dims=(0, 1))
 
     @staticmethod
-    def default_grid(shape=(51, 51, 32, 9, 9), extent=10.0, v=(0.0, 3.0), w_max=2.0) -> Grid:
+    def default_grid(shape=(41, 41, 24, 7, 7), extent=8.0, v=(0.0, 3.0), w_max=2.0) -> Grid:
         """[-extent, extent]^2 x [-pi, pi) x [v_min, v_max] x [-w_max, w_max]: sized for a
-        2-core, 24 GiB machine (6.7 M points). The velocity axes span the command bounds, which
-        the lagged velocity never leaves; their edges extrapolate linearly, since the optimal
+        2-core machine (2.0 M points solve 20 s at very_high in minutes). The velocity axes
+        span the command bounds, which the lagged velocity never leaves; their edges
+        extrapolate linearly, since the optimal
         pursuer rides them (bang-bang) and the away-from-zero ghosts of the position axes would
         make a faster pursuer look worse there."""
         return Grid(
