@@ -53,19 +53,13 @@ class Holonomic(hj.ControlAndDisturbanceAffineDynamics):
         return jnp.eye(2)
 
 
-class LaggedUnicycle(hj.ControlAndDisturbanceAffineDynamics):
+class LaggedUnicycle(RelativeUnicycle):
     """The 5-D lagged game; its Lax-Friedrichs bounds are the game's own partial_bounds (the
     same numerics as hjreach, where hj_reachability's generic bound is looser)."""
 
     def __init__(self, game: hjreach.LaggedUnicycleGame):
+        super().__init__(game)
         self.game = game
-        u, d = game.control_set, game.disturbance_set
-        super().__init__(
-            "min",
-            "max",
-            hj.sets.Box(jnp.array(u.lo), jnp.array(u.hi)),
-            hj.sets.Box(jnp.array(d.lo), jnp.array(d.hi)),
-        )
 
     def open_loop_dynamics(self, state, time):
         px, py, _, v, w = state

@@ -18,10 +18,9 @@ from dataclasses import dataclass
 
 import jax.numpy as jnp
 
-from hjreach.dynamics import ControlAffineGame, register_system
+from hjreach.dynamics import register_system
 from hjreach.grid import Grid
-from hjreach.sets import Box
-from hjreach.shapes import Cylinder
+from hjreach.systems.relative_unicycle import RelativeUnicycleGame
 
 # A quadruped's walking controller tracks a velocity step with a time constant of a few tenths
 # of a second (legged_gym-style policies on Go1/A1-class robots reach ~63 % of a commanded step
@@ -31,35 +30,18 @@ LEGGED_TAU = 0.3
 
 @register_system
 @dataclass(frozen=True)
-class LaggedUnicycleGame(ControlAffineGame):
-    pursuer_v_min: float = 0.0
-    pursuer_v_max: float = 3.0
-    pursuer_w_max: float = 2.0
-    evader_v_min: float = 0.0
-    evader_v_max: float = 2.5
-    evader_w_max: float = 2.0
-    capture_radius: float = 0.8
+class LaggedUnicycleGame(RelativeUnicycleGame):
+    """RelativeUnicycleGame's bounds, sets and target, with the pursuer's velocity as state."""
+
     tau: float = LEGGED_TAU
 
     name = "lagged_unicycle"
     state_names = ("px", "py", "theta", "v_p", "w_p")
-    periodic = {2: 2 * math.pi}
-    control_mode = "min"
-    player_names = ("pursuer", "evader")
 
     def __post_init__(self):
-        for lo, hi in (("pursuer_v_min", "pursuer_v_max"), ("evader_v_min", "evader_v_max")):
-            if not getattr(self, lo) <= getattr(self, hi):
-                raise ValueError(
-                    f"LaggedUnicycleGame: {lo}={getattr(self, lo)} must be <= "
-                    f"{hi}={getattr(self, hi)}"
-                )
-        for f in ("pursuer_w_max", "evader_w_max"):
-            if not getattr(self, f) >= 0:
-                raise ValueError(f"LaggedUnicycleGame: {f} must be >= 0, got {getattr(self, f)}")
-        for f in ("capture_radius", "tau"):
-            if not (getattr(self, f) > 0 and math.isfinite(getattr(self, f))):
-                raise ValueError(f"LaggedUnicycleGame: {f} must be > 0, got {getattr(self, f)}")
+        super().__post_init__()
+        if not (self.tau > 0 and math.isfinite(self.tau)):
+            raise ValueError(f"LaggedUnicycleGame: tau must be > 0, got {self.tau}")
 
     def drift(self, x):
         px, py, _, v, w = x
@@ -88,27 +70,14 @@ class LaggedUnicycleGame(ControlAffineGame):
             2.0 * self.pursuer_w_max / self.tau + 0.0 * w,
         ]
 
-    @property
-    def control_set(self):
-        w = self.pursuer_w_max
-        return Box((self.pursuer_v_min, -w), (self.pursuer_v_max, w))
-
-    @property
-    def disturbance_set(self):
-        w = self.evader_w_max
-        return Box((self.evader_v_min, -w), (self.evader_v_max, w))
-
-    def default_target(self):
-        return Cylinder(center=(0.0, 0.0), radius=self.capture_radius, dims=(0, 1))
-
     @staticmethod
     def default_grid(shape=(41, 41, 24, 7, 7), extent=8.0, v=(0.0, 3.0), w_max=2.0) -> Grid:
         """[-extent, extent]^2 x [-pi, pi) x [v_min, v_max] x [-w_max, w_max]: sized for a
         2-core machine (2.0 M points solve 20 s at very_high in minutes). The velocity axes
         span the command bounds, which the lagged velocity never leaves; their edges
-        extrapolate linearly, since the optimal
-        pursuer rides them (bang-bang) and the away-from-zero ghosts of the position axes would
-        make a faster pursuer look worse there."""
+        extrapolate linearly, since the optimal pursuer rides them (bang-bang) and the
+        away-from-zero ghosts of the position axes would make a faster pursuer look worse
+        there."""
         return Grid(
             (-extent, -extent, -math.pi, v[0], -w_max),
             (extent, extent, math.pi, v[1], w_max),
