@@ -63,13 +63,9 @@ def main(argv=None) -> int:
     envs = gymnasium.make_vec(lg.ID, num_envs=n)
     envs.reset(seed=0)
     v = bursts(lambda i: envs.step(pool[i % 16]), args.seconds, args.repeats, n)
-    dense = gymnasium.make_vec(lg.ID, num_envs=n, final_obs="array")
-    dense.reset(seed=0)
-    d = bursts(lambda i: dense.step(pool[i % 16]), args.seconds, args.repeats, n)
     rows = [
         {"case": "world (learning.world.env)", "best": max(w), "median": statistics.median(w)},
         {"case": f"gymnasium.make_vec('{lg.ID}')", "best": max(v), "median": statistics.median(v)},
-        {"case": "the same, final_obs='array'", "best": max(d), "median": statistics.median(d)},
     ]
     ratio = max(v) / max(w)
     command = " ".join(["python -m benchmarks.gym", *(argv if argv is not None else sys.argv[1:])])
@@ -83,12 +79,9 @@ def main(argv=None) -> int:
         "|---|---|---|",
         *(f"| {r['case']} | {r['best']:.3g} | {r['median']:.3g} |" for r in rows),
         "",
-        f"Vector env / world: **{ratio:.2f}** (target >= 0.80); with final_obs='array' "
-        f"(one float array of final observations in place of Gymnasium's object array): "
-        f"{max(d) / max(w):.2f}.",
+        f"Vector env / world: **{ratio:.2f}** (target >= 0.80).",
     ]
-    write("gym", [*rows, {"ratio": ratio, "ratio_array": max(d) / max(w), "envs": n}],
-          "\n".join(lines) + "\n", args.out)  # fmt: skip
+    write("gym", [*rows, {"ratio": ratio, "envs": n}], "\n".join(lines) + "\n", args.out)
     print("\n".join(lines))
     return 0
 

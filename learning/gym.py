@@ -251,21 +251,12 @@ class PursuitEnv(gymnasium.Env):
 
 
 class PursuitVectorEnv(VectorEnv):
-    """num_envs pursuers in one batched world, reset in the same step (SAME_STEP).
-
-    final_obs: "objects" (Gymnasium's convention: an object array, None where the mask is
-    False) or "array" (one (num_envs, dim) float32 array, zeros where the mask is False, as
-    torch-native batched simulators give it; it saves creating an array per finished episode,
-    ~6 % of a step at 4096 environments, results/benchmarks/gym.md)."""
+    """num_envs pursuers in one batched world, reset in the same step (SAME_STEP)."""
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int = 4096, evader: str = "random", sensing=None,
-                 privileged: bool = False, world: dict | None = None,
-                 final_obs: str = "objects", **evader_params):  # fmt: skip
-        if final_obs not in ("objects", "array"):
-            raise ValueError(f"final_obs = {final_obs!r}: 'objects' or 'array'")
-        self.final_obs = final_obs
+                 privileged: bool = False, world: dict | None = None, **evader_params):  # fmt: skip
         self.num_envs = num_envs
         self._b = _Batch(num_envs, evader, sensing, privileged, world, evader_params)
         self.single_observation_space = self._b.view.observation_space
@@ -286,12 +277,8 @@ class PursuitVectorEnv(VectorEnv):
         infos: dict[str, Any] = {}
         if final is not None and final[0].size:
             rows, last, mask = final
-            if self.final_obs == "objects":
-                infos["final_obs"] = np.empty(self.num_envs, object)  # None-filled
-                infos["final_obs"][rows] = list(last)
-            else:
-                infos["final_obs"] = np.zeros((self.num_envs, last.shape[1]), np.float32)
-                infos["final_obs"][rows] = last
+            infos["final_obs"] = np.empty(self.num_envs, object)  # None-filled
+            infos["final_obs"][rows] = list(last)
             infos["_final_obs"] = mask
         return obs, r, term, trunc, infos
 

@@ -79,31 +79,6 @@ def test_the_vector_env_is_the_world_with_same_step_autoreset(n):
     assert ended >= n  # every environment ran out of time at least once
 
 
-@pytest.mark.parametrize("sensing", [None, True])
-def test_final_observations_as_one_array_are_the_objects_stacked(sensing):
-    kw = dict(num_envs=32, sensing=sensing)
-    a = gymnasium.make_vec(lg.ID, **kw)
-    b = gymnasium.make_vec(lg.ID, final_obs="array", **kw)
-    a.reset(seed=5)
-    b.reset(seed=5)
-    rng, seen = np.random.default_rng(0), 0
-    for _ in range(110):
-        act = rng.uniform(a.action_space.low, a.action_space.high).astype(np.float32)
-        oa, *_, ia = a.step(act)
-        ob, *_, ib = b.step(act)
-        np.testing.assert_array_equal(oa, ob)
-        assert ("final_obs" in ia) == ("final_obs" in ib)
-        if "final_obs" in ia:
-            mask = ia["_final_obs"]
-            np.testing.assert_array_equal(mask, ib["_final_obs"])
-            np.testing.assert_array_equal(np.stack(ia["final_obs"][mask]), ib["final_obs"][mask])
-            assert not ib["final_obs"][~mask].any()
-            seen += int(mask.sum())
-    assert seen >= 32
-    with pytest.raises(ValueError, match="'objects' or 'array'"):
-        gymnasium.make_vec(lg.ID, num_envs=2, final_obs="list")
-
-
 def test_the_vector_env_with_sensing_keeps_the_last_estimate():
     """The general path (sensing: the adapter resets the world itself): a finished
     environment's final observation is its last step's, then it starts afresh."""
