@@ -96,9 +96,11 @@ def test_student_distillation_reduces_the_action_loss(tmp_path):
         num_envs=64,
     )
     h = train_student(cfg, tmp_path / "s", progress=False)["history"]
-    first = sum(r["action_loss"] + r["latent_loss"] for r in h[:5]) / 5
-    last = sum(r["action_loss"] + r["latent_loss"] for r in h[-5:]) / 5
-    assert last < 0.7 * first, (first, last)
+    mean = lambda rows, k: sum(r[k] for r in rows) / len(rows)  # noqa: E731
+    # the action loss falls several-fold; the latent loss (to a 2-iteration teacher's z, nearly
+    # noise) falls too, more slowly
+    assert mean(h[-5:], "action_loss") < 0.5 * mean(h[:5], "action_loss"), h[::10]
+    assert mean(h[-5:], "latent_loss") < 0.9 * mean(h[:5], "latent_loss"), h[::10]
     assert h[0]["latent_loss"] > 0  # a lookahead teacher supervises z
 
     # moved away from its teacher (a copied studies cache): the network still loads and plays
