@@ -113,6 +113,13 @@ class Grid:
             config.get("boundary", "extrapolate_away_from_zero"),
         )
 
+    def permuted(self, order: tuple[int, ...]) -> Grid:
+        """The same grid with its axes in `order` (axis a of the result is axis order[a])."""
+        pick = lambda xs: tuple(xs[i] for i in order)  # noqa: E731
+        boundary = self.boundary if isinstance(self.boundary, str) else pick(self.boundary)
+        return Grid(pick(self.lo), pick(self.hi), pick(self.shape), pick(self.periodic),
+                    pick(self.names), boundary)  # fmt: skip
+
     def boundary_of(self, axis: int) -> str:
         return self.boundary if isinstance(self.boundary, str) else self.boundary[axis]
 

@@ -102,11 +102,28 @@ def check_grid(game: ControlAffineGame, grid: Grid, settings: SolverSettings) ->
             )
 
 
+def storage_order(grid: Grid) -> tuple[int, ...]:
+    """The axis order the values are stored and differenced in: the grid's own, unless its last
+    axis is short, when its longest axis goes last. XLA vectorises along the last axis, and a
+    short one wastes the vector lanes: the 3-D game on 121x121x9 ran medium at 38 ns per point
+    per step, on 33x33x120 at 7.5 (the 5-D lagged game's last axis, w_p, has 7-9 points)."""
+    n = grid.shape
+    longest = max(range(len(n)), key=lambda i: (n[i], -i))
+    if n[-1] >= 12 or n[longest] < 2 * n[-1]:
+        return tuple(range(len(n)))
+    return tuple(i for i in range(len(n)) if i != longest) + (longest,)
+
+
 def make_rate(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
-    """rate(V) -> (dV/dtau, max_x sum_i alpha_i / h_i); the second term sets the CFL step."""
+    """rate(V) -> (dV/dtau, max_x sum_i alpha_i / h_i); the second term sets the CFL step.
+    V is stored in storage_order(grid); the game sees its states and costates in its own."""
     scheme = get_scheme(settings.scheme)
-    x = grid.broadcast_axes()
-    h = grid.spacings
+    order = storage_order(grid)
+    where = [order.index(i) for i in range(grid.ndim)]  # storage axis of each game dimension
+    grid = grid.permuted(order)
+    stored = grid.broadcast_axes()
+    x = [stored[where[i]] for i in range(grid.ndim)]
+    h = [grid.spacings[where[i]] for i in range(grid.ndim)]
     k = scheme.width
     if settings.dissipation == "global":
         # The global bound does not depend on the values: alpha and the CFL speed are fixed.
@@ -117,7 +134,8 @@ def make_rate(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
         return scheme.derivatives(Differences(grid.padded_differences(values, axis, k), axis, k))
 
     def rate(values):
-        left, right = zip(*(derivatives(values, a) for a in range(grid.ndim)), strict=True)
+        sides = [derivatives(values, a) for a in range(grid.ndim)]
+        left, right = zip(*(sides[where[i]] for i in range(grid.ndim)), strict=True)
         p_mid = [(a + b) / 2 for a, b in zip(left, right, strict=True)]
         if settings.dissipation == "global":
             alpha = global_alpha
@@ -164,7 +182,7 @@ COMPILER_OPTIONS = {"xla_cpu_prefer_vector_width": "512"}
 def compiled_advance(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
     """make_advance compiled once per (game, grid, settings), with the CPU options above."""
     advance = make_advance(game, grid, settings)
-    spec = jax.ShapeDtypeStruct(grid.shape, jnp.float32)
+    spec = jax.ShapeDtypeStruct(grid.permuted(storage_order(grid)).shape, jnp.float32)
     scalar = jax.ShapeDtypeStruct((), jnp.float32)
     lowered = advance.lower(spec, scalar, scalar)
     options = COMPILER_OPTIONS if jax.default_backend() == "cpu" else None
@@ -232,7 +250,9 @@ def solve(
     values0 = target_values(target, grid)
 
     advance = compiled_advance(game, grid, settings)
-    values = jnp.asarray(values0)
+    order = storage_order(grid)
+    back = tuple(order.index(i) for i in range(grid.ndim))
+    values = jnp.asarray(np.transpose(values0, order))
     out, steps = [values0], [0]
     bar = _progress(progress, times[-1])
     start = _time.perf_counter()
@@ -245,7 +265,7 @@ def solve(
                 "or the "
                 "dynamics' partial bounds are unbounded or wrong on this grid"
             )
-        out.append(np.asarray(values))
+        out.append(np.transpose(np.asarray(values), back))
         steps.append(int(n))
         if bar is not None:
             bar.update(t1 - t0)

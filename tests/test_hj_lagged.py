@@ -45,3 +45,22 @@ def test_a_lag_delays_capture_most_from_standstill():
     ttc = lagged_ttc(0.3)
     by_v = ttc.mean(axis=(0, 1, 2, 4))  # v_p = 0 ... 3
     assert by_v[0] > by_v[-1], by_v
+
+
+def test_the_storage_order_does_not_change_the_numbers(monkeypatch):
+    """A short last axis is stored last-but-longest (hjreach.solver.storage_order); the values
+    come back in the grid's order and equal those of the grid's own layout."""
+    from hjreach import solver
+
+    game = hjreach.LaggedUnicycleGame(tau=0.3)
+    grid = game.default_grid((13, 13, 8, 7, 7), extent=4.0)
+    assert solver.storage_order(grid) == (1, 2, 3, 4, 0)
+    times = [0.0, 0.3]
+    permuted = hjreach.solve(game, grid, times, settings=SETTINGS, progress=False)
+    solver.compiled_advance.cache_clear()
+    monkeypatch.setattr(solver, "storage_order", lambda g: tuple(range(g.ndim)))
+    own = hjreach.solve(game, grid, times, settings=SETTINGS, progress=False)
+    solver.compiled_advance.cache_clear()
+    assert permuted["value"].dims == own["value"].dims
+    np.testing.assert_allclose(permuted["value"].values, own["value"].values, atol=1e-6)
+    assert np.abs(permuted["value"].values[-1] - permuted["value"].values[0]).max() > 0.1
