@@ -53,7 +53,7 @@ def test_the_storage_order_does_not_change_the_numbers(monkeypatch):
     from hjreach import solver
 
     game = hjreach.LaggedUnicycleGame(tau=0.3)
-    grid = game.default_grid((13, 13, 8, 7, 7), extent=4.0)
+    grid = game.default_grid((15, 15, 8, 7, 7), extent=4.0)
     assert solver.storage_order(grid) == (1, 2, 3, 4, 0)
     times = [0.0, 0.3]
     permuted = hjreach.solve(game, grid, times, settings=SETTINGS, progress=False)
