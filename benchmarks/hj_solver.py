@@ -63,6 +63,17 @@ def peak_gflops() -> tuple[float, str]:
     return peak, f"{cores} cores x 2 FMA x {lanes} lanes x 2 flop x {mhz:.0f} MHz"
 
 
+def timed_solve(game, grid, horizon, settings, repeats) -> tuple[float, object, int]:
+    """(best seconds, solution, steps) of a solve over [0, horizon], compilation excluded."""
+    compiled_advance(game, grid, settings)  # compile outside the timing
+    hjreach.solve(game, grid, [0.0, 0.05], settings=settings, progress=False)
+    seconds, sol = _best_of(
+        lambda: hjreach.solve(game, grid, [0.0, horizon], settings=settings, progress=False),
+        repeats,
+    )
+    return seconds, sol, int(sol["steps"].values.sum())
+
+
 def unicycle_rows(shape, extent, horizon, accuracies, repeats, with_reference=True, ref_repeats=1):
     game = hjreach.RelativeUnicycleGame()
     grid = hjreach.RelativeUnicycleGame.default_grid(shape, extent)
@@ -70,13 +81,7 @@ def unicycle_rows(shape, extent, horizon, accuracies, repeats, with_reference=Tr
     rows = []
     for acc in accuracies:
         settings = hjreach.SolverSettings.with_accuracy(acc)
-        compiled_advance(game, grid, settings)  # compile outside the timing
-        hjreach.solve(game, grid, [0.0, 0.05], settings=settings, progress=False)
-        ours_s, sol = _best_of(
-            lambda s=settings: hjreach.solve(game, grid, times, settings=s, progress=False),
-            repeats,
-        )
-        steps = int(sol["steps"].values.sum())
+        ours_s, sol, steps = timed_solve(game, grid, horizon, settings, repeats)
         ours = sol["value"].values[-1]
         row = {
             **_stamp(),
@@ -129,12 +134,7 @@ def lagged_rows(shape, extent, horizon, accuracies, repeats, ref_repeats=1) -> l
     rows = []
     for acc in accuracies:
         settings = hjreach.SolverSettings.with_accuracy(acc)
-        hjreach.solve(game, grid, [0.0, 0.05], settings=settings, progress=False)  # compile
-        ours_s, sol = _best_of(
-            lambda s=settings: hjreach.solve(game, grid, times, settings=s, progress=False),
-            repeats,
-        )
-        steps = int(sol["steps"].values.sum())
+        ours_s, sol, steps = timed_solve(game, grid, horizon, settings, repeats)
         reference_solve(game, grid, [0.0, 0.05], acc)
         ref_s, ref = _best_of(lambda a=acc: reference_solve(game, grid, times, a), ref_repeats)
         band = np.abs(ref[-1]) < 1

@@ -173,7 +173,7 @@ class _Batch:
 
     def start(self, seed: int, autoreset: bool = False) -> np.ndarray:
         """A new world; with autoreset and the true state, one that resets finished
-        environments itself (the fast path of step)."""
+        environments itself, stepped by self.writer (the vector env's fast path)."""
         fast = autoreset and self.sensing is None and not self.privileged
         cfg = _world(self.n, seed, self.privileged, self.world_overrides, auto_reset=fast)
         ev = self.evader if isinstance(self.evader, str) else self.evader()
@@ -183,12 +183,11 @@ class _Batch:
         return self.view.features(obs).numpy()
 
     def step(self, action, autoreset: bool = True):
-        """One world step -> (obs, reward, terminated, truncated, final); with autoreset the
+        """One world step on the general path (the vector env's fast one is self.writer) ->
+        (obs, reward, terminated, truncated, final); with autoreset the
         finished environments are reset (their obs the new episode's first) and final is
         (their rows, their last observations, the done mask) or None; else they stand still
         at their last observation."""
-        if self.writer is not None:
-            return self._fast_step(action)
         a = torch.from_numpy(_commands(action, self.n)).to(self.env.dtype)
         with torch.inference_mode():
             obs, reward, done, info = self.env.step(a)
@@ -206,9 +205,6 @@ class _Batch:
                 obs = self.env.reset(ids)
             out = self.view.features(obs).numpy()
         return out, reward, captured, truncated, final
-
-    def _fast_step(self, action):
-        return self.writer.step(_commands(action, self.n))
 
 
 def _commands(action, n: int) -> np.ndarray:
@@ -275,7 +271,7 @@ class PursuitVectorEnv(VectorEnv):
         else:
             obs, r, term, trunc, final = self._b.step(actions)
         infos: dict[str, Any] = {}
-        if final is not None and final[0].size:
+        if final is not None:
             rows, last, mask = final
             infos["final_obs"] = np.empty(self.num_envs, object)  # None-filled
             infos["final_obs"][rows] = list(last)
