@@ -6,8 +6,10 @@ run (issue 13's target: the vector env at least 80 % of the world).
 Both step the same world (random evader, no sensing, no privileged future, episodes from a
 common start) with commands from one fixed pool of random actions; the vector env adds what a
 Gymnasium learner pays for: numpy actions in, the observation vector, rewards and flags out,
-the same-step resets and the final observations. Best burst reported, median beside it.
-Writes results/benchmarks/gym.md and gym.json.
+the same-step resets and the final observations. The two alternate burst by burst, so a
+change in the machine's load between them touches both; best burst reported, median beside
+it, and the median of the ratios of paired bursts. Writes results/benchmarks/gym.md and
+gym.json.
 """
 
 from __future__ import annotations
@@ -25,17 +27,20 @@ from benchmarks.report import RESULTS, machine, write
 from learning.world.env import PursuitEvasionEnv, WorldConfig
 
 
-def bursts(step, seconds: float, repeats: int, envs: int) -> list[float]:
-    for i in range(10):  # warm-up
-        step(i)
-    rates = []
-    for _ in range(repeats):
-        steps, start = 0, time.perf_counter()
-        while time.perf_counter() - start < seconds:
-            for i in range(10):
-                step(i)
-            steps += 10
-        rates.append(steps * envs / (time.perf_counter() - start))
+def bursts(steps: dict, seconds: float, repeats: int, envs: int) -> dict[str, list[float]]:
+    """Steps per second of each (step function, inference mode on?), in repeats rounds of
+    one burst each."""
+    rates = {k: [] for k in steps}
+    for r in range(repeats + 1):  # the first round warms up
+        for k, (step, guard) in steps.items():
+            with torch.inference_mode(guard):
+                n, start = 0, time.perf_counter()
+                while time.perf_counter() - start < seconds:
+                    for i in range(10):
+                        step(i)
+                    n += 10
+                if r:
+                    rates[k].append(n * envs / (time.perf_counter() - start))
     return rates
 
 
@@ -58,11 +63,16 @@ def main(argv=None) -> int:
 
     world = PursuitEvasionEnv(WorldConfig(num_envs=n, future_steps=0), "random")
     world.reset()
-    with torch.inference_mode():
-        w = bursts(lambda i: world.step(tpool[i % 16]), args.seconds, args.repeats, n)
     envs = gymnasium.make_vec(lg.ID, num_envs=n)
     envs.reset(seed=0)
-    v = bursts(lambda i: envs.step(pool[i % 16]), args.seconds, args.repeats, n)
+
+    steps = {  # the world at its best, under one inference guard a burst
+        "world": (lambda i: world.step(tpool[i % 16]), True),
+        "vec": (lambda i: envs.step(pool[i % 16]), False),
+    }
+    rates = bursts(steps, args.seconds, args.repeats, n)
+    w, v = rates["world"], rates["vec"]
+    paired = statistics.median(b / a for a, b in zip(w, v, strict=True))
     rows = [
         {"case": "world (learning.world.env)", "best": max(w), "median": statistics.median(w)},
         {"case": f"gymnasium.make_vec('{lg.ID}')", "best": max(v), "median": statistics.median(v)},
@@ -79,9 +89,15 @@ def main(argv=None) -> int:
         "|---|---|---|",
         *(f"| {r['case']} | {r['best']:.3g} | {r['median']:.3g} |" for r in rows),
         "",
-        f"Vector env / world: **{ratio:.2f}** (target >= 0.80).",
+        f"Vector env / world: **{ratio:.2f}** (target >= 0.80); median of the "
+        f"{args.repeats} paired bursts' ratios: {paired:.2f}.",
     ]
-    write("gym", [*rows, {"ratio": ratio, "envs": n}], "\n".join(lines) + "\n", args.out)
+    write(
+        "gym",
+        [*rows, {"ratio": ratio, "paired_median": paired, "envs": n}],
+        "\n".join(lines) + "\n",
+        args.out,
+    )
     print("\n".join(lines))
     return 0
 

@@ -85,78 +85,82 @@ def _world(num_envs: int, seed: int, privileged: bool, world: dict | None,
     return WorldConfig(num_envs=num_envs, seed=seed, auto_reset=auto_reset, **kw)
 
 
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _features(out, k, c, s, ce, se, dx, dy, step, inv_scale, dt_t):  # pragma: no cover
+    """out[k] = the true-state features ((px, py)/5, sin, cos of the relative heading, time to
+    go / T) from the offset (dx, dy) and the cos, sin of the pursuer's and evader's headings."""
+    out[k, 0] = (c * dx + s * dy) * inv_scale
+    out[k, 1] = (c * dy - s * dx) * inv_scale
+    out[k, 2] = se * c - ce * s  # sin, cos of theta_e - theta_p need no wrap of the angle
+    out[k, 3] = ce * c + se * s
+    out[k, 4] = 1.0 - step * dt_t
+
+
 @numba.njit(cache=True, fastmath=True)
-def _observe(px, py, sin_th, cos_th, steps, reward, captured, truncated, done, pre_pose, pre_steps,
-             inv_scale, dt_t):  # fmt: skip  # pragma: no cover - compiled
-    """One step's outputs copied out of the world's buffers: the observation, reward and flags
-    of every environment, the final observation of the rows that finished, from their poses
-    (pre_pose (3, 2, k)) and steps saved just before the world reset them, and the done mask."""
+def _observe(pose, cos_th, sin_th, steps, flags, rows, pre_pose, pre_steps, inv_scale, dt_t):
+    """One step's outputs from the world's buffers: every environment's observation (from its
+    poses and the cos, sin of its two headings, (2, n)), reward and flags, and the final
+    observation of the rows that finished, from their poses and steps saved just before the
+    world reset them."""
+    reward, captured, truncated, done = flags
     n = steps.size
     obs = np.empty((n, 5), np.float32)
     r = np.empty(n, np.float32)
     term = np.empty(n, np.bool_)
     trunc = np.empty(n, np.bool_)
     for j in range(n):
-        obs[j, 0] = px[j] * inv_scale
-        obs[j, 1] = py[j] * inv_scale
-        obs[j, 2] = sin_th[j]
-        obs[j, 3] = cos_th[j]
-        obs[j, 4] = 1.0 - steps[j] * dt_t
+        dx, dy = pose[0, 1, j] - pose[0, 0, j], pose[1, 1, j] - pose[1, 0, j]
+        c, s, ce, se = cos_th[0, j], sin_th[0, j], cos_th[1, j], sin_th[1, j]
+        _features(obs, j, c, s, ce, se, dx, dy, steps[j], inv_scale, dt_t)
     for j in range(n):
         r[j] = reward[j]
         term[j] = captured[j]
         trunc[j] = truncated[j] & ~captured[j]
-    final = np.empty((pre_steps.size, 5), np.float32)
-    for k in range(pre_steps.size):
-        tp = pre_pose[2, 0, k]
+    final = np.empty((rows.size, 5), np.float32)
+    for k in range(rows.size):
         dx, dy = pre_pose[0, 1, k] - pre_pose[0, 0, k], pre_pose[1, 1, k] - pre_pose[1, 0, k]
-        c, s = math.cos(tp), math.sin(tp)
-        final[k, 0] = (c * dx + s * dy) * inv_scale
-        final[k, 1] = (c * dy - s * dx) * inv_scale
-        final[k, 2] = math.sin(pre_pose[2, 1, k] - tp)  # sin and cos need no wrap of the angle
-        final[k, 3] = math.cos(pre_pose[2, 1, k] - tp)
-        final[k, 4] = 1.0 - pre_steps[k] * dt_t
+        tp, te = pre_pose[2, 0, k], pre_pose[2, 1, k]
+        c, s, ce, se = math.cos(tp), math.sin(tp), math.cos(te), math.sin(te)
+        _features(final, k, c, s, ce, se, dx, dy, pre_steps[k], inv_scale, dt_t)
     return obs, r, term, trunc, final, done.copy()
 
 
 class _TrueStateWriter:
-    """PursuerView.features without sensing or privileged future, copied by one compiled loop
-    out of views of the world's buffers, with the final observation of the environments the
-    world resets itself, from their poses saved just before the reset (tests/test_gym.py
-    checks both against the world). It exists because every numpy or torch call after a
-    world step costs microseconds, and at 4096 environments the ~40 calls of the plain path
-    made the adapter half as fast as the world (results/benchmarks/gym.md)."""
+    """PursuerView.features without sensing or privileged future, computed by one compiled
+    loop from views of the world's poses, steps and flags, with the final observation of the
+    environments the world resets itself, from their poses saved just before the reset
+    (tests/test_gym.py checks both against the world). It exists because every numpy or torch
+    call after a world step costs microseconds, and at 4096 environments the ~40 calls of the
+    plain path made the adapter half as fast as the world (results/benchmarks/gym.md); so the
+    world does not compute its relative state either (advance(relative=False))."""
 
     def __init__(self, env: PursuitEvasionEnv):
         self.env = env
-        # views of the world's buffers, updated in place: px, py, theta rows of env.rel
-        self.px, self.py, self.th = (env.rel[:, i].numpy() for i in range(3))
-        self.pose, self.steps = env.pose.numpy(), env.step_count.numpy()
+        self.pose, self.steps = env.pose.numpy(), env.step_count.numpy()  # views
         self.flags = tuple(t.numpy() for t in (env.reward, env.captured, env.truncated, env.done))
-        self.sin, self.cos = np.empty_like(self.th), np.empty_like(self.th)
+        self.cos, self.sin = np.empty_like(self.pose[2]), np.empty_like(self.pose[2])
         self.consts = (1.0 / POS_SCALE, env.config.dt / env.config.horizon_s)
-        self.none = (np.empty(0, np.int64), np.empty((3, 2, 0), self.pose.dtype),
-                     np.empty(0, self.steps.dtype))  # fmt: skip
-        self.rows, self.pre_pose, self.pre_steps = self.none
+        self.none = (np.empty(0, np.int64), self.pose[:, :, :0], self.steps[:0])
+        self.final = self.none
         env.before_reset = self.keep_final
 
     def keep_final(self, ids: torch.Tensor) -> None:
-        rows = self.rows = ids.numpy()
-        self.pre_pose, self.pre_steps = self.pose[:, :, rows], self.steps[rows]
+        rows = ids.numpy()
+        self.final = (rows, self.pose[:, :, rows], self.steps[rows])
 
     def step(self, action) -> tuple:
         """(obs, reward, terminated, truncated, (rows, final obs, done mask) or None)."""
-        self.rows, self.pre_pose, self.pre_steps = self.none
+        self.final = self.none
         # torch.inference_mode()'s own guard, without its Python wrapper (~5 us a step here)
         with torch._C._InferenceMode(True):
-            self.env.advance(torch.from_numpy(action))
-        np.sin(self.th, out=self.sin)
-        np.cos(self.th, out=self.cos)
+            self.env.advance(torch.from_numpy(action), relative=False)
+        np.cos(self.pose[2], out=self.cos)
+        np.sin(self.pose[2], out=self.sin)
         obs, r, term, trunc, final, mask = _observe(
-            self.px, self.py, self.sin, self.cos, self.steps, *self.flags, self.pre_pose,
-            self.pre_steps, *self.consts,
-        )  # fmt: skip
-        return obs, r, term, trunc, ((self.rows, final, mask) if self.rows.size else None)
+            self.pose, self.cos, self.sin, self.steps, self.flags, *self.final, *self.consts
+        )
+        rows = self.final[0]
+        return obs, r, term, trunc, ((rows, final, mask) if rows.size else None)
 
 
 class _Batch:
@@ -273,8 +277,9 @@ class PursuitVectorEnv(VectorEnv):
         infos: dict[str, Any] = {}
         if final is not None:
             rows, last, mask = final
-            infos["final_obs"] = np.empty(self.num_envs, object)  # None-filled
-            infos["final_obs"][rows] = list(last)
+            infos["final_obs"] = fo = np.empty(self.num_envs, object)  # None-filled
+            for i, x in zip(rows.tolist(), last, strict=True):  # faster than fo[rows] = list(..)
+                fo[i] = x
             infos["_final_obs"] = mask
         return obs, r, term, trunc, infos
 

@@ -357,10 +357,11 @@ class PursuitEvasionEnv:
         info = {"captured": self.captured, "truncated": self.truncated, "distance2": self.distance2}
         return self.observation(), self.reward, self.done, info
 
-    def advance(self, action: Tensor) -> None:
+    def advance(self, action: Tensor, relative: bool = True) -> None:
         """step() without its returns or the observation's extras (time to go, privileged
         future), which stay stale: for a caller that reads the state, rewards and flags from
-        the buffers itself (the Gymnasium adapter's fast path)."""
+        the buffers itself (the Gymnasium adapter's fast path). relative=False also leaves
+        rel stale (without sensing), for a caller that computes it from the poses."""
         cfg = self.config
         u = self.u
         self._up.copy_(action.T)
@@ -404,7 +405,7 @@ class PursuitEvasionEnv:
             if self.before_reset is not None:
                 self.before_reset(ids)
             self._reset_ids(ids)
-        if reset or self.sensing is None:
+        if relative and (reset or self.sensing is None):
             self._relative(recompute_offsets=reset)
 
     def _lagged_motion(self, live: Tensor | None) -> None:
