@@ -53,11 +53,12 @@ def _first_order(d):
 
 def _eno2(d):
     # Second differences on either side choose the smoother of two parabolic stencils;
-    # ties go to the upwind stencil.
-    dd_m, dd_0, dd_p = d(-1) - d(-2), d(0) - d(-1), d(1) - d(0)
-    left = d(-1) + jnp.where(jnp.abs(dd_0) < jnp.abs(dd_m), dd_0, dd_m) / 2
-    right = d(0) - jnp.where(jnp.abs(dd_p) < jnp.abs(dd_0), dd_p, dd_0) / 2
-    return left, right
+    # ties go to the upwind stencil. The right derivative at node i makes the left one's
+    # choice at node i + 1, so the choice is made once on n + 1 nodes and read at two offsets.
+    v = {j: d(j, 1) for j in (-2, -1, 0)}
+    dd_m, dd_0 = v[-1] - v[-2], v[0] - v[-1]
+    half = jnp.where(jnp.abs(dd_0) < jnp.abs(dd_m), dd_0, dd_m) / 2
+    return d(-1) + d.head(half), d(0) - d.tail(half)
 
 
 def _weno3(d):
