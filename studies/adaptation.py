@@ -106,17 +106,34 @@ def plot(runs: dict[str, dict[int, list[dict]]], path: Path) -> None:
     plt.close(fig)
 
 
-def claims(runs: dict[str, dict[int, list[dict]]]) -> list[str]:
-    def ci(xs):
-        xs = np.asarray([x for x in xs if math.isfinite(x)], float)
-        if xs.size == 0:
-            return (math.nan, math.nan, math.nan)
-        if xs.size == 1:
-            return (float(xs[0]), math.nan, math.nan)
-        draws = np.random.default_rng(0).choice(xs, (2000, xs.size)).mean(1)
-        lo, hi = np.percentile(draws, [2.5, 97.5])
-        return float(xs.mean()), float(lo), float(hi)
+def ci(xs) -> tuple[float, float, float]:
+    """Mean and 95 % bootstrap interval over seeds (the finite values of xs)."""
+    xs = np.asarray([x for x in xs if math.isfinite(x)], float)
+    if xs.size == 0:
+        return (math.nan, math.nan, math.nan)
+    if xs.size == 1:
+        return (float(xs[0]), math.nan, math.nan)
+    draws = np.random.default_rng(0).choice(xs, (2000, xs.size)).mean(1)
+    lo, hi = np.percentile(draws, [2.5, 97.5])
+    return float(xs.mean()), float(lo), float(hi)
 
+
+def claims(runs: dict[str, dict[int, list[dict]]]) -> list[str]:
+    lines, found = measured(runs)
+    return [
+        *lines,
+        "",
+        "Capture frequency = captures per minute of pursuit (episodes restart on capture; an "
+        "uncaptured one lasts 20 s). Intervals: 95 % bootstrap over seeds. Wall-clock is this "
+        "run's on a shared 2-core CPU (stages run two at a time), evaluation probes included.",
+        "",
+        *tables.CLAIMS_HEAD,
+        *(c.row() for c in found),
+    ]
+
+
+def measured(runs: dict[str, dict[int, list[dict]]]) -> tuple[list[str], list[tables.Claim]]:
+    """(the per-student table, the C5 claims of the students present)."""
     before, budget, final, gain, rate0, rate5 = {}, {}, {}, {}, {}, {}
     lines = [
         "| student | supervision | captures/min before | after <= 5 min | after the whole run | "
@@ -139,41 +156,41 @@ def claims(runs: dict[str, dict[int, list[dict]]]) -> list[str]:
             f"{rate0[ev][0]:.3f} -> {rate5[ev][0]:.3f} |"
         )
     r, m, g = (k in runs for k in ("random", "marl", "game"))
-    rows = []
+    per_seed = {
+        ev: [(evaluated(rs)[0]["captures_per_min"], at_budget(rs, "captures_per_min"))
+             for rs in by_seed.values()]
+        for ev, by_seed in runs.items()
+    }  # fmt: skip
+    found = []
     if r:
         x = times(before["random"][0], budget["random"][0])
-        rows.append(
-            "| C5 pi_rand | triples its capture frequency within 5 minutes | "
-            f"captures/min {before['random'][0]:.2f} -> {budget['random'][0]:.2f} (x{x:.2f}) | "
-            f"{'yes' if x >= 3 else ('partly: improves, less than 3x' if x > 1 else 'no')} |"
-        )
+        found.append(tables.Claim(
+            "C5 pi_rand", "triples its capture frequency within 5 minutes",
+            f"captures/min {before['random'][0]:.2f} -> {budget['random'][0]:.2f} (x{x:.2f})",
+            "yes" if x >= 3 else ("partly: improves, less than 3x" if x > 1 else "no"),
+            "pi_rand: captures/min after 5 min / before",
+            ci([times(b, a) for b, a in per_seed["random"]]),
+        ))  # fmt: skip
     if r and m:
         starts = before["marl"][0] > before["random"][0]
         slower = gain["marl"][0] < gain["random"][0]
-        rows.append(
-            "| C5 pi_marl | starts better than pi_rand, improves slower | captures/min before "
-            f"{before['marl'][0]:.2f} vs {before['random'][0]:.2f}; gain {gain['marl'][0]:+.2f} "
-            f"vs {gain['random'][0]:+.2f} | "
-            f"{'yes' if starts and slower else ('partly' if starts or slower else 'no')} |"
-        )
+        found.append(tables.Claim(
+            "C5 pi_marl", "starts better than pi_rand, improves slower",
+            f"captures/min before {before['marl'][0]:.2f} vs {before['random'][0]:.2f}; gain "
+            f"{gain['marl'][0]:+.2f} vs {gain['random'][0]:+.2f}",
+            "yes" if starts and slower else ("partly" if starts or slower else "no"),
+            "captures/min before, pi_marl - pi_rand",
+            ci([m_[0] - r_[0] for m_, r_ in zip(per_seed["marl"], per_seed["random"],
+                                               strict=True)]),
+        ))  # fmt: skip
     if g:
         fails = gain["game"][0] < 0.1 * max(before["game"][0], 1e-9)  # under 10 % better
-        rows.append(
-            "| C5 pi_game | fails to adapt | captures/min gain "
-            f"{tables.fmt(gain['game'])} (before {before['game'][0]:.2f}) | "
-            f"{'yes' if fails else 'no'} |"
-        )
-    return [
-        *lines,
-        "",
-        "Capture frequency = captures per minute of pursuit (episodes restart on capture; an "
-        "uncaptured one lasts 20 s). Intervals: 95 % bootstrap over seeds. Wall-clock is this "
-        "run's on a shared 2-core CPU (stages run two at a time), evaluation probes included.",
-        "",
-        "| claim | paper | measured | holds |",
-        "|---|---|---|---|",
-        *rows,
-    ]
+        found.append(tables.Claim(
+            "C5 pi_game", "fails to adapt",
+            f"captures/min gain {tables.fmt(gain['game'])} (before {before['game'][0]:.2f})",
+            "yes" if fails else "no", "pi_game: captures/min gain in 5 min", gain["game"],
+        ))  # fmt: skip
+    return lines, found
 
 
 def build(plan: Plan) -> dict[str, dict[int, str]]:

@@ -11,6 +11,7 @@ from pathlib import Path
 
 from evaders.checks import ConfigError
 from learning.cli import OneLineParser
+from learning.world.variants import VARIANTS, variant, world_overrides
 from studies import pipeline
 from studies.plan import Plan
 from studies.presets import PIPELINE, pipeline_preset
@@ -22,25 +23,72 @@ def add_pipeline_arguments(ap, out: str) -> None:
     ap.add_argument("--seeds", help="comma-separated training seeds (default: the preset's)")
     ap.add_argument("--jobs", type=int, help="local worker processes (default: the preset's)")
     ap.add_argument("--scheduler", help="address of a Dask distributed scheduler")
-    ap.add_argument("--out", type=Path, default=Path(out))
+    add_variant_arguments(ap, out)
     ap.add_argument("--cache", type=Path, default=Path("cache/studies"))
 
 
+def add_variant_arguments(ap, out: str) -> None:
+    """--variant, --world and --out, whose default follows the variant (resolve_variant)."""
+    names = ", ".join(VARIANTS)
+    ap.add_argument(
+        "--variant",
+        default="ideal",
+        help=f"a world variant, one of {names} (learning.world.variants)",
+    )
+    ap.add_argument(
+        "--world",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a WorldConfig field over the variant's, e.g. capture_radius=1.0 "
+        "(VALUE read as JSON); repeatable",
+    )
+    ap.add_argument(
+        "--out",
+        type=Path,
+        help=f"results folder (default: {out}, or {out}-VARIANT in another world)",
+    )
+    ap.set_defaults(default_out=Path(out))  # fmt: skip
+
+
+def resolve_variant(args) -> dict:
+    """The variant of --variant and --world as plain data ({name, world, kalman}); sets
+    args.out to its default where --out was not given."""
+    v = variant(args.variant, world_overrides(args.world))
+    if args.out is None:
+        d = args.default_out
+        args.out = d if v.name == "ideal" else d.with_name(f"{d.name}-{_slug(v.name)}")
+    return {"name": v.name, "world": v.world, "kalman": v.kalman}
+
+
 def resolve_preset(args) -> dict:
-    p = pipeline_preset(args.preset)
-    if args.seeds is not None:
-        try:
-            seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
-        except ValueError:
-            raise ConfigError(f"--seeds {args.seeds!r} must be comma-separated integers") from None
-        if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
-            raise ConfigError(f"--seeds {args.seeds!r} must list distinct seeds >= 0")
-        p["seeds"] = seeds
-    if args.jobs is not None:
-        if args.jobs < 1:
-            raise ConfigError(f"--jobs {args.jobs} must be >= 1")
-        p["jobs"] = args.jobs
+    """The preset of --preset, --seeds and --jobs, in the world of --variant and --world."""
+    p = preset_of(args.preset, args.seeds, args.jobs)
+    p["variant"] = resolve_variant(args)
     return p
+
+
+def preset_of(name: str, seeds: str | None = None, jobs: int | None = None) -> dict:
+    """A pipeline preset with the seeds (comma-separated) and jobs given, checked."""
+    p = pipeline_preset(name)
+    if seeds is not None:
+        try:
+            got = [int(s) for s in seeds.split(",") if s.strip()]
+        except ValueError:
+            raise ConfigError(f"--seeds {seeds!r} must be comma-separated integers") from None
+        if not got or min(got) < 0 or len(set(got)) != len(got):
+            raise ConfigError(f"--seeds {seeds!r} must list distinct seeds >= 0")
+        p["seeds"] = got
+    if jobs is not None:
+        if jobs < 1:
+            raise ConfigError(f"--jobs {jobs} must be >= 1")
+        p["jobs"] = jobs
+    return p
+
+
+def _slug(name: str) -> str:
+    """A folder name for a variant with --world overrides."""
+    return "".join(c if c.isalnum() or c in "-_.=" else "_" for c in name.replace("+", "_"))
 
 
 def run_pipeline(plan: Plan, args) -> dict:
@@ -69,12 +117,12 @@ def run_study(prog: str, doc: str, out: str, argv, build):
     return args, argv, plan, built, records
 
 
-def finish(out: Path, prog: str, argv, lines: list[str]) -> int:
-    """Write summary.md (the lines) and command.txt, print the summary; exit code 0."""
+def finish(out: Path, prog: str, argv, lines: list[str], name: str = "summary.md") -> int:
+    """Write the lines to out/name and command.txt, print them; exit code 0."""
     text = "\n".join(lines)
-    tmp = out / f".summary.md.{os.getpid()}.tmp"
+    tmp = out / f".{name}.{os.getpid()}.tmp"
     tmp.write_text(text)
-    os.replace(tmp, out / "summary.md")
+    os.replace(tmp, out / name)
     write_command(out, prog, argv)
     print(text)
     return 0

@@ -29,6 +29,12 @@ EVADERS = ("random", "dubins")
 
 
 def claims(ds) -> list[str]:
+    table, found = measured(ds)
+    return [*table, "", *tables.CLAIMS_HEAD, *(c.row() for c in found)]
+
+
+def measured(ds) -> tuple[list[str], list[tables.Claim]]:
+    """(the pursuers' table, [C7])."""
     student = student_label(EVADER, "partial")
     cap = {p: ds.captured.sel(pursuer=p, evader=EVADER).values for p in ds.pursuer.values}
     t = {p: ds.time_to_capture.sel(pursuer=p, evader=EVADER).values for p in ds.pursuer.values}
@@ -47,16 +53,16 @@ def claims(ds) -> list[str]:
         lines.append(
             f"| {p} | {tables.fmt(tables.resample(rate, cap[p].astype(float)), 3)} | {mean_t:.2f} |"
         )
-    return [
-        *lines,
-        "",
-        "| claim | paper | measured | holds |",
-        "|---|---|---|---|",
-        "| C7 | PPO directly on partial observations never beats random | direct PPO - "
-        f"random-action capture rate: {tables.fmt(d_rand, 3)}; the distilled student: "
-        f"{rate(cap[student].astype(float)):.3f} | "
-        f"{'no: direct PPO beats the random-action pursuer' if beats else 'yes'} |",
-    ]
+    c7 = tables.Claim(
+        "C7",
+        "PPO directly on partial observations never beats random",
+        f"direct PPO - random-action capture rate: {tables.fmt(d_rand, 3)}; the distilled "
+        f"student: {rate(cap[student].astype(float)):.3f}",
+        "no: direct PPO beats the random-action pursuer" if beats else "yes",
+        "capture rate, direct PPO - random-action pursuer",
+        d_rand,
+    )
+    return lines, [c7]
 
 
 def build(plan: Plan) -> dict[int, list[str]]:

@@ -55,6 +55,20 @@ def _filled(view, obs, e):
 
 
 def claims(view: xr.Dataset) -> list[str]:
+    table, found = measured(view)
+    return [
+        *table,
+        "",
+        "Uncaptured episodes count as the horizon (20 s). Intervals: 95 % bootstrap over ICs "
+        "and seeds (paired).",
+        "",
+        *tables.CLAIMS_HEAD,
+        *(c.row() for c in found),
+    ]
+
+
+def measured(view: xr.Dataset) -> tuple[list[str], list[tables.Claim]]:
+    """(the per-teacher table, [C3, C4])."""
     mean = lambda a: float(a.mean())  # noqa: E731
     diff = lambda a, b: float(b.mean() - a.mean())  # noqa: E731
     lines = [
@@ -80,22 +94,27 @@ def claims(view: xr.Dataset) -> list[str]:
     c3 = "yes" if indist and longest else ("partly" if indist or longest else "no")
     worst = max(drops, key=lambda e: drops[e][0])
     c4 = "yes" if worst == "game" else "no"
-    lines += [
-        "",
-        "Uncaptured episodes count as the horizon (20 s). Intervals: 95 % bootstrap over ICs "
-        "and seeds (paired).",
-        "",
-        "| claim | paper | measured | holds |",
-        "|---|---|---|---|",
-        "| C3 | with perfect state, capture time vs random and vs MARL is indistinguishable; the "
-        "game evader gives the longest | full-observation mean t: random "
-        f"{fr.mean():.2f}, marl {fm.mean():.2f} (difference {tables.fmt(d_rm)}), game "
-        f"{fg.mean():.2f} s | {c3} |",
-        "| C4 | the game teacher is the poorest supervisor: largest drop from full to partial | "
-        + ", ".join(f"{e}: {tables.fmt(drops[e])} s" for e in TRAIN_EVADERS)
-        + f"; largest: {worst} | {c4} |",
+    return lines, [
+        tables.Claim(
+            "C3",
+            "with perfect state, capture time vs random and vs MARL is indistinguishable; the "
+            "game evader gives the longest",
+            f"full-observation mean t: random {fr.mean():.2f}, marl {fm.mean():.2f} (difference "
+            f"{tables.fmt(d_rm)}), game {fg.mean():.2f} s",
+            c3,
+            "full observation: mean t vs MARL - vs random [s]",
+            d_rm,
+        ),
+        tables.Claim(
+            "C4",
+            "the game teacher is the poorest supervisor: largest drop from full to partial",
+            ", ".join(f"{e}: {tables.fmt(drops[e])} s" for e in TRAIN_EVADERS)
+            + f"; largest: {worst}",
+            c4,
+            "the game teacher's drop, partial - full mean t [s]",
+            drops["game"],
+        ),
     ]
-    return lines
 
 
 def build(plan: Plan) -> tuple[dict[int, list[str]], str]:

@@ -39,35 +39,24 @@ from learning.training import curves  # noqa: E402
 from learning.training.student import StudentConfig  # noqa: E402
 from learning.training.teacher import TeacherConfig  # noqa: E402
 from studies import pipeline  # noqa: E402
-from studies.cli import write_command  # noqa: E402
+from studies.cli import add_variant_arguments, resolve_variant, write_command  # noqa: E402
 from studies.pipeline import Stage  # noqa: E402
 from studies.plots import capture_heatmaps  # noqa: E402
 from studies.stages import EVAL_FILE  # noqa: E402
+from studies.tables import CLAIMS_HEAD, Claim, fmt  # noqa: E402
+from studies.tables import t_interval as interval  # noqa: E402
 
 PROG = "python -m studies.latent_ablation"
 EVADER = "dubins"
-T_975 = {1: 12.71, 2: 4.30, 3: 3.18, 4: 2.78, 5: 2.57, 6: 2.45, 7: 2.36, 8: 2.31, 9: 2.26}
-
-
-def interval(xs) -> tuple[float, float, float]:
-    """Mean and 95 % Student-t interval over seeds."""
-    xs = np.asarray([x for x in xs if math.isfinite(x)], float)
-    if xs.size == 0:
-        return math.nan, math.nan, math.nan
-    m = float(xs.mean())
-    if xs.size < 2:
-        return m, math.nan, math.nan
-    h = T_975.get(xs.size - 1, 1.96) * float(xs.std(ddof=1)) / math.sqrt(xs.size)
-    return m, m - h, m + h
-
-
-def fmt(ci, digits=2) -> str:
-    m, lo, hi = ci
-    if not math.isfinite(m):
-        return "n/a"
-    if not math.isfinite(lo):
-        return f"{m:.{digits}f}"
-    return f"{m:.{digits}f} [{lo:.{digits}f}, {hi:.{digits}f}]"
+#: the ablation's sizes: "default" is its CLI's; studies.claims runs each at its preset's
+SIZES = {
+    "smoke": dict(preset="smoke", iterations=4, num_envs=32, student_iterations=4, eval_every=2,
+                  probe_ics=20, ics=20, capture_level=0.95),
+    "default": dict(preset="quick", iterations=200, num_envs=512, student_iterations=300,
+                    eval_every=10, probe_ics=200, ics=500, capture_level=0.95),
+    "paper": dict(preset="paper", iterations=1000, num_envs=4096, student_iterations=1000,
+                  eval_every=20, probe_ics=500, ics=500, capture_level=0.95),
+}  # fmt: skip
 
 
 def time_to(rows, key: str, level: float) -> float:
@@ -88,16 +77,18 @@ ARCHS = ("reactive", "lookback", "lookahead")
 S = "studies.stages:"
 
 
-def stages(args, seeds: list[int]) -> tuple[list[Stage], dict, str]:
+def stages(args, seeds: list[int], world: dict) -> tuple[list[Stage], dict, str]:
     """The ablation on the studies' pipeline: a PPO teacher per architecture and seed, a
-    full-mode student of each lookahead teacher, and one evaluation of all of them. Returns
-    (stages, {(label, seed): training stage}, the evaluation stage)."""
+    full-mode student of each lookahead teacher, and one evaluation of all of them, in a
+    variant's world (its overrides; every run is on true state, so its filter plays no
+    part). Returns (stages, {(label, seed): training stage}, the evaluation stage)."""
     common = dict(
         evader=EVADER,
         iterations=args.iterations,
         num_envs=args.num_envs,
         eval_every=args.eval_every,
         eval_ics=args.probe_ics,
+        **({"world_overrides": world} if world else {}),
     )
     out, runs, specs, needs = [], {}, [], {}
     for seed in seeds:
@@ -117,6 +108,7 @@ def stages(args, seeds: list[int]) -> tuple[list[Stage], dict, str]:
             checkpoint_every=max(1, args.student_iterations // 3),
             eval_every=max(1, args.student_iterations // 10),
             eval_ics=args.probe_ics,
+            **({"world_overrides": world} if world else {}),
         )
         name = f"student/full-{EVADER}-lookahead/s{seed}"
         teacher = runs["lookahead-teacher", seed]
@@ -128,35 +120,135 @@ def stages(args, seeds: list[int]) -> tuple[list[Stage], dict, str]:
             specs.append({"kind": kind, "label": key, "input": key})
             needs[key] = runs[label, seed]
     ev = {"pursuers": specs, "evaders": [EVADER], "ics": args.ics, "sensing": False,
-          "trajectories": True}  # fmt: skip
+          "trajectories": True, **({"world": world} if world else {})}  # fmt: skip
     out.append(Stage(f"eval/latent-ablation-{EVADER}", S + "evaluate", ev, needs))
     return out, runs, out[-1].name
+
+
+ARCH_LABELS = ("reactive", "lookback", "lookahead-teacher", "lookahead")
+
+
+def histories_of(records: dict, runs: dict, curves_to: Path | None = None) -> dict:
+    """{label: {seed: training history}} of the runs; the lookahead curve is its teacher's PPO,
+    then the DAgger. curves_to: write each run's own curve there (CSV)."""
+    histories: dict[str, dict[int, list]] = {}
+    for (label, seed), name in runs.items():
+        folder = Path(records[name]["folder"])
+        history = checkpoints.load(folder / "checkpoint.pt")["history"]
+        if curves_to is not None:
+            file = "lookahead-student" if label == "lookahead" else label
+            curves.write_csv(history, curves_to / f"curves_{file}_s{seed}.csv")
+        if label == "lookahead":
+            t_hist = histories["lookahead-teacher"][seed]
+            t_end, s_end = t_hist[-1]["wall_s"], t_hist[-1]["env_steps"]
+            history = [
+                {**r, "wall_s": r["wall_s"] + t_end, "env_steps": r["env_steps"] + s_end}
+                for r in history
+            ]
+        histories.setdefault(label, {})[seed] = history
+    return histories
+
+
+def measures(ds, histories: dict, seeds: list[int], capture_level: float) -> dict:
+    """Per architecture and seed: mean time-to-capture (uncaptured ICs count as the horizon,
+    so a policy cannot look fast by failing the hard ones), capture rate, wall-clock to the
+    capture level, final reward; and per seed the C1 speedup and the C2 ratio."""
+    horizon = float(ds.attrs["horizon_s"])
+    ttc = {
+        a: [
+            float(ds.time_to_capture.sel(pursuer=f"{a}-s{s}", evader=EVADER).fillna(horizon).mean())
+            for s in seeds
+        ]
+        for a in ARCH_LABELS
+    }
+    cap = {
+        a: [float(ds.captured.sel(pursuer=f"{a}-s{s}", evader=EVADER).mean()) for s in seeds]
+        for a in ttc
+    }
+    conv = {
+        a: [time_to(histories[a][s], "eval_capture_rate", capture_level) for s in seeds]
+        for a in ARCH_LABELS
+    }
+    rew = {a: [final_reward(histories[a][s]) for s in seeds] for a in ARCH_LABELS[:3]}
+    speedup = [
+        lb / la if math.isfinite(la) and la > 0 else math.nan
+        for lb, la in zip(conv["lookback"], conv["lookahead"], strict=True)
+    ]
+    ratio = [a / r for a, r in zip(ttc["lookahead"], ttc["reactive"], strict=True)]
+    return {"seeds": seeds, "ttc": ttc, "capture": cap, "time_to_capture_level_s": conv,
+            "final_reward": rew, "c1_speedup": speedup, "c2_ratio": ratio}  # fmt: skip
+
+
+def claims(m: dict, capture_level: float) -> list[Claim]:
+    """C1 (speed, the teacher alone, reward) and C2 from measures(); intervals over seeds."""
+    conv, rew, seeds = m["time_to_capture_level_s"], m["final_reward"], m["seeds"]
+    finite = [x for x in m["c1_speedup"] if math.isfinite(x)]
+    never_lb = sum(not math.isfinite(x) for x in conv["lookback"])
+    never_la = sum(not math.isfinite(x) for x in conv["lookahead"])
+    c1_speed = interval(finite)
+    if never_la == len(seeds):
+        c1_speed_holds = "no (lookahead never reached the level)"
+    elif never_lb == len(seeds):
+        c1_speed_holds = "yes (lookback never reached the level)"
+    elif c1_speed[0] >= 10:
+        c1_speed_holds = "yes"
+    elif c1_speed[0] > 1:
+        c1_speed_holds = "partly: faster, not 10x"
+    else:
+        c1_speed_holds = "no"
+    pairs = zip(conv["lookback"], conv["lookahead-teacher"], strict=True)
+    teacher_speed = interval([b / a for b, a in pairs if math.isfinite(a + b) and a > 0])
+    la, lb = rew["lookahead-teacher"], rew["lookback"]
+    c1_holds_reward = np.mean(la) > np.mean(lb)
+    c2 = interval(m["c2_ratio"])
+    never = f" (lookback never reached it in {never_lb} seeds)" if never_lb else ""
+    level = f"{capture_level:.0%}"
+    return [
+        Claim("C1 speed", "lookahead converges ~10x faster than lookback (wall-clock)",
+              f"lookback / lookahead time to {level} probe capture: {fmt(c1_speed)}{never}",
+              c1_speed_holds, f"lookback / lookahead time to {level} capture", c1_speed),
+        Claim("C1 speed, teacher alone", "(not a paper claim: the lookahead PPO teacher without "
+              "the student's DAgger time)",
+              f"lookback / lookahead-teacher time: {fmt(teacher_speed)}", "-",
+              "lookback / lookahead-teacher time", teacher_speed),
+        Claim("C1 reward", "lookahead converges to a higher reward than lookback",
+              f"final reward lookahead teacher {fmt(interval(la), 1)} vs lookback "
+              f"{fmt(interval(lb), 1)}", "yes" if c1_holds_reward else "no",
+              "final reward, lookahead teacher - lookback",
+              interval([x - y for x, y in zip(la, lb, strict=True)])),
+        Claim("C2", "future supervision quarters the capture time vs reactive (ratio ~0.25)",
+              f"lookahead / reactive mean time-to-capture: {fmt(c2)}",
+              "yes" if c2[0] <= 0.3 else ("partly: shorter, not quartered" if c2[0] < 1 else "no"),
+              "lookahead / reactive mean time-to-capture", c2),
+    ]  # fmt: skip
 
 
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     ap = OneLineParser(prog=PROG, description=__doc__.split("\n\n")[0])
     ap.add_argument("--seeds", default="0,1,2")
-    ap.add_argument("--preset", default="quick", help="the learning preset of the networks")
-    ap.add_argument("--iterations", type=int, default=200)
-    ap.add_argument("--num-envs", type=int, default=512)
-    ap.add_argument("--student-iterations", type=int, default=300)
-    ap.add_argument("--eval-every", type=int, default=10)
-    ap.add_argument("--probe-ics", type=int, default=200)
-    ap.add_argument("--ics", type=int, default=500)
-    ap.add_argument("--capture-level", type=float, default=0.95)
+    d = SIZES["default"]
+    ap.add_argument("--preset", default=d["preset"], help="the learning preset of the networks")
+    ap.add_argument("--iterations", type=int, default=d["iterations"])
+    ap.add_argument("--num-envs", type=int, default=d["num_envs"])
+    ap.add_argument("--student-iterations", type=int, default=d["student_iterations"])
+    ap.add_argument("--eval-every", type=int, default=d["eval_every"])
+    ap.add_argument("--probe-ics", type=int, default=d["probe_ics"])
+    ap.add_argument("--ics", type=int, default=d["ics"])
+    ap.add_argument("--capture-level", type=float, default=d["capture_level"])
     ap.add_argument("--jobs", type=int, default=2, help="local worker processes")
     ap.add_argument("--scheduler", help="address of a Dask distributed scheduler")
-    ap.add_argument("--out", type=Path, default=Path("results/latent_ablation"))
+    add_variant_arguments(ap, "results/latent_ablation")
     ap.add_argument("--cache", type=Path, default=Path("cache/studies"))
     args = ap.parse_args(argv)
     try:
+        world = resolve_variant(args)["world"]  # every run is on true state: no filter
         seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
         if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
             raise ConfigError(f"--seeds {args.seeds!r} must list distinct seeds >= 0")
         if args.jobs < 1:
             raise ConfigError(f"--jobs {args.jobs} must be >= 1")
-        plan, runs, eval_stage = stages(args, seeds)
+        plan, runs, eval_stage = stages(args, seeds, world)
         for stage in plan:  # every config is checked before anything trains
             if stage.run.endswith(":teacher"):
                 TeacherConfig(**stage.config["values"])
@@ -166,20 +258,7 @@ def main(argv=None) -> int:
         return 2
     out = args.out
     out.mkdir(parents=True, exist_ok=True)
-    histories: dict[str, dict[int, list]] = {}
-    for (label, seed), name in runs.items():
-        folder = Path(records[name]["folder"])
-        history = checkpoints.load(folder / "checkpoint.pt")["history"]
-        file = "lookahead-student" if label == "lookahead" else label
-        curves.write_csv(history, out / f"curves_{file}_s{seed}.csv")
-        if label == "lookahead":  # the lookahead curve: the teacher's PPO, then the DAgger
-            t_hist = histories["lookahead-teacher"][seed]
-            t_end, s_end = t_hist[-1]["wall_s"], t_hist[-1]["env_steps"]
-            history = [
-                {**r, "wall_s": r["wall_s"] + t_end, "env_steps": r["env_steps"] + s_end}
-                for r in history
-            ]
-        histories.setdefault(label, {})[seed] = history
+    histories = histories_of(records, runs, out)
     ds = xr.load_dataset(Path(records[eval_stage]["folder"]) / EVAL_FILE, engine="h5netcdf")
 
     # ---------------------------------------------------------------- evaluation
@@ -204,50 +283,8 @@ def main(argv=None) -> int:
     curves.plot_curves(runs, out / "curves.png", ("reward", "capture_rate", "eval_capture_rate"))
 
     # ---------------------------------------------------------------- claims
-    # uncaptured ICs count as the horizon, so a policy cannot look fast by failing the hard ones
-    horizon = float(ds.attrs["horizon_s"])
-    ttc = {
-        a: [
-            float(ds.time_to_capture.sel(pursuer=f"{a}-s{s}", evader=EVADER).fillna(horizon).mean())
-            for s in seeds
-        ]
-        for a in ("reactive", "lookback", "lookahead-teacher", "lookahead")
-    }
-    cap = {
-        a: [float(ds.captured.sel(pursuer=f"{a}-s{s}", evader=EVADER).mean()) for s in seeds]
-        for a in ttc
-    }
-    conv = {
-        a: [time_to(histories[a][s], "eval_capture_rate", args.capture_level) for s in seeds]
-        for a in ("reactive", "lookback", "lookahead-teacher", "lookahead")
-    }
-    rew = {
-        a: [final_reward(histories[a][s]) for s in seeds]
-        for a in ("reactive", "lookback", "lookahead-teacher")
-    }
-    speedup = [
-        lb / la if math.isfinite(la) and la > 0 else math.nan
-        for lb, la in zip(conv["lookback"], conv["lookahead"], strict=True)
-    ]
-    ratio = [a / r for a, r in zip(ttc["lookahead"], ttc["reactive"], strict=True)]
-    finite = [x for x in speedup if math.isfinite(x)]
-    never_lb = sum(not math.isfinite(x) for x in conv["lookback"])
-    never_la = sum(not math.isfinite(x) for x in conv["lookahead"])
-    c1_speed = interval(finite)
-    if never_la == len(seeds):
-        c1_speed_holds = "no (lookahead never reached the level)"
-    elif never_lb == len(seeds):
-        c1_speed_holds = "yes (lookback never reached the level)"
-    elif c1_speed[0] >= 10:
-        c1_speed_holds = "yes"
-    elif c1_speed[0] > 1:
-        c1_speed_holds = "partly: faster, not 10x"
-    else:
-        c1_speed_holds = "no"
-    pairs = zip(conv["lookback"], conv["lookahead-teacher"], strict=True)
-    teacher_speed = interval([b / a for b, a in pairs if math.isfinite(a + b) and a > 0])
-    c1_holds_reward = np.mean(rew["lookahead-teacher"]) > np.mean(rew["lookback"])
-    c2 = interval(ratio)
+    m = measures(ds, histories, seeds, args.capture_level)
+    ttc, cap, conv, rew = m["ttc"], m["capture"], m["time_to_capture_level_s"], m["final_reward"]
     lines = [
         "# Latent-intent ablation vs the Dubins evader (true state)",
         "",
@@ -281,41 +318,14 @@ def main(argv=None) -> int:
         )
     lines += [
         "",
-        "| claim | paper | measured | holds |",
-        "|---|---|---|---|",
-        "| C1 speed | lookahead converges ~10x faster than lookback (wall-clock) | "
-        f"lookback / lookahead time to {args.capture_level:.0%} probe capture: {fmt(c1_speed)}"
-        f"{f' (lookback never reached it in {never_lb} seeds)' if never_lb else ''} | "
-        f"{c1_speed_holds} |",
-        "| C1 speed, teacher alone | (not a paper claim: the lookahead PPO teacher without the "
-        "student's DAgger time) | lookback / lookahead-teacher time: "
-        f"{fmt(teacher_speed)} | - |",
-        f"| C1 reward | lookahead converges to a higher reward than lookback | final reward "
-        f"lookahead teacher {fmt(interval(rew['lookahead-teacher']), 1)} vs lookback "
-        f"{fmt(interval(rew['lookback']), 1)} | {'yes' if c1_holds_reward else 'no'} |",
-        f"| C2 | future supervision quarters the capture time vs reactive (ratio ~0.25) | "
-        f"lookahead / reactive mean time-to-capture: {fmt(c2)} | "
-        f"{'yes' if c2[0] <= 0.3 else ('partly: shorter, not quartered' if c2[0] < 1 else 'no')} |",
+        *CLAIMS_HEAD,
+        *(c.row() for c in claims(m, args.capture_level)),
         "",
         summary(ds),
     ]
     text = "\n".join(lines) + "\n"
     (out / "claims.md").write_text(text)
-    (out / "claims.json").write_text(
-        json.dumps(
-            {
-                "seeds": seeds,
-                "ttc": ttc,
-                "capture": cap,
-                "time_to_capture_level_s": conv,
-                "final_reward": rew,
-                "c1_speedup": speedup,
-                "c2_ratio": ratio,
-            },
-            indent=2,
-        )
-        + "\n"
-    )
+    (out / "claims.json").write_text(json.dumps(m, indent=2) + "\n")
     print(text)
     write_command(out, PROG, argv)
     return 0

@@ -31,25 +31,47 @@ def teacher_label(evader: str) -> str:
 
 
 class Plan:
+    """preset["variant"] (learning.world.variants, as a dict; none: ideal) reaches every stage:
+    its world overrides every stage's config, its filter overrides those of the stages that
+    sense, and only where they are not empty, so the ideal world's keys are those of before
+    variants and two variants that differ only in sensing share every stage that does not."""
+
     def __init__(self, preset: dict):
         self.p = preset
-        self.game = preset["game"]
+        v = preset.get("variant") or {}
+        self.world, self.kalman = dict(v.get("world", {})), dict(v.get("kalman", {}))
+        lags = self.world.get("lag_tau", 0) > 0
+        self.game = {**preset["game"], **preset.get("lag_game", {})} if lags else preset["game"]
         self.stages: dict[str, Stage] = {}
-        self._add(Stage("tube", S + "tube", {"game": self.game}))
+        self._add(Stage("tube", S + "tube", {"game": self.game, **self._world_part()}))
 
     def _add(self, stage: Stage) -> str:
         self.stages.setdefault(stage.name, stage)
         return stage.name
 
-    def _common(self) -> dict:
-        return {"game": self.game}
+    def _world_part(self) -> dict:
+        return {"world": self.world} if self.world else {}
+
+    def _common(self, sensing: bool = False) -> dict:
+        """What the stage configs of evaluations, students and the like share: the game's
+        solve, the variant's world, and its filter where the stage senses."""
+        kalman = {"kalman": self.kalman} if sensing and self.kalman else {}
+        return {"game": self.game, **self._world_part(), **kalman}
+
+    def _run_values(self, values: dict, sensing: bool = False) -> dict:
+        """A training config's values with the variant's overrides (learning RunConfig)."""
+        if self.world:
+            values["world_overrides"] = dict(self.world)
+        if sensing and self.kalman:
+            values["kalman_overrides"] = dict(self.kalman)
+        return values
 
     def teacher(self, evader: str, seed: int) -> str | None:
         """The stage of the PPO teacher trained against `evader` (None for the game teacher)."""
         if evader == "game":
             return None
         name, over = self.p["teacher"]
-        values = TeacherConfig.preset_values(name, **{**over, "evader": evader})
+        values = self._run_values(TeacherConfig.preset_values(name, **{**over, "evader": evader}))
         values["seed"] = seed
         needs = {"tube": "tube"}
         if evader == "marl":
@@ -68,7 +90,7 @@ class Plan:
 
     def student(self, evader: str, mode: str, seed: int) -> str:
         name, over = self.p["student"]
-        values = StudentConfig.preset_values(name, **over)
+        values = self._run_values(StudentConfig.preset_values(name, **over), mode == "partial")
         values.update(mode=mode, seed=seed, evader=evader)
         needs = {"tube": "tube"}
         t = self.teacher(evader, seed)
@@ -80,7 +102,7 @@ class Plan:
             Stage(
                 f"student/{student_label(evader, mode)}/s{seed}",
                 S + "student",
-                {"values": values, **self._common()},
+                {"values": values, **self._common(mode == "partial")},
                 needs,
             )
         )
@@ -90,7 +112,10 @@ class Plan:
         if "marl" in evaders:
             needs["marl"] = self.marl()
         cfg = {"pursuers": pursuers, "evaders": list(evaders), "ics": self.p["ics"]}
-        return self._add(Stage(name, S + "evaluate", {**cfg, **self._common()}, needs))
+        # registry pursuers may read the stage's camera (pure-pursuit-kf); learned ones bring
+        # the camera they were trained with
+        senses = any(p["kind"] == "registry" for p in pursuers)
+        return self._add(Stage(name, S + "evaluate", {**cfg, **self._common(senses)}, needs))
 
     def eval_student(self, evader: str, mode: str, seed: int, evaders=TEST_EVADERS) -> str:
         label = student_label(evader, mode)
@@ -112,7 +137,7 @@ class Plan:
 
     def oracles(self, evaders=TEST_EVADERS) -> str:
         planned = [e for e in evaders if e in ("random", "dubins")]  # the non-reactive ones
-        cfg = {"evaders": planned, "ics": self.p["ics"], **self._common()}
+        cfg = {"evaders": planned, "ics": self.p["ics"], **self._common()}  # true state
         return self._add(Stage("oracles", S + "oracles", cfg, {"tube": "tube"}))
 
     def finetune(self, evader: str, seed: int, new_evader: str = "dubins") -> str:
@@ -120,7 +145,7 @@ class Plan:
         from learning.training.finetune import FinetuneConfig
 
         name, over = self.p["finetune"]
-        values = FinetuneConfig.preset_values(name, **over)
+        values = FinetuneConfig.preset_values(name, **over)  # its world is its student's
         values.update(seed=seed, evader=new_evader, eval_ics=self.p["ics"])
         needs = {"tube": "tube", "student": self.student(evader, "partial", seed)}
         if new_evader == "marl":
@@ -129,7 +154,7 @@ class Plan:
             Stage(
                 f"finetune/{evader}-to-{new_evader}/s{seed}",
                 S + "finetune",
-                {"values": values, **self._common()},
+                {"values": values, **self._common(True)},
                 needs,
             )
         )
@@ -138,7 +163,7 @@ class Plan:
         from learning.training.direct_ppo import DirectPPOConfig
 
         name, over = self.p["direct_ppo"]
-        values = DirectPPOConfig.preset_values(name, **over)
+        values = self._run_values(DirectPPOConfig.preset_values(name, **over), sensing=True)
         values.update(seed=seed, evader=evader)
         needs = {"tube": "tube"}
         if evader == "marl":
@@ -147,7 +172,7 @@ class Plan:
             Stage(
                 f"direct_ppo/{evader}/s{seed}",
                 S + "direct_ppo",
-                {"values": values, **self._common()},
+                {"values": values, **self._common(True)},
                 needs,
             )
         )

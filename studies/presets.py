@@ -17,16 +17,19 @@ SMOKE_GAME = dict(GAME, shape=[31, 31, 16], extent=10.0, accuracy="low", save_ev
 
 
 def _pipeline(seeds: list[int], ics: int, jobs: int, game: dict, size: str, *,
-              teacher: dict | None = None, student: dict | None = None) -> dict:  # fmt: skip
-    """A pipeline preset: every component at the learning preset `size`, with overrides."""
+              teacher: dict | None = None, student: dict | None = None,
+              lag_game: dict | None = None) -> dict:  # fmt: skip
+    """A pipeline preset: every component at the learning preset `size`, with overrides;
+    lag_game: what the game's solve adds in a variant whose pursuer lags (the 5-D grid)."""
     same = {k: (size, {}) for k in ("marl", "finetune", "direct_ppo")}
     return dict(seeds=seeds, ics=ics, jobs=jobs, game=game, teacher=(size, teacher or {}),
-                student=(size, student or {}), **same)  # fmt: skip
+                student=(size, student or {}), lag_game=lag_game or {}, **same)  # fmt: skip
 
 
 SMOKE_RUN = dict(iterations=4, checkpoint_every=2)
 PIPELINE = {
-    "smoke": _pipeline([0], 40, 2, SMOKE_GAME, "smoke", teacher=SMOKE_RUN, student=SMOKE_RUN),
+    "smoke": _pipeline([0], 40, 2, SMOKE_GAME, "smoke", teacher=SMOKE_RUN, student=SMOKE_RUN,
+                       lag_game=dict(lag_shape=[15, 15, 12, 7, 7])),
     "default": _pipeline([0, 1, 2], 500, 2, GAME, "quick",
                          teacher=dict(iterations=150, eval_every=0),
                          student=dict(iterations=600, eval_every=0)),
@@ -37,4 +40,7 @@ PIPELINE = {
 def pipeline_preset(name: str) -> dict:
     if name not in PIPELINE:
         raise ConfigError(f"--preset {name!r} is not one of {', '.join(PIPELINE)}")
-    return {k: (v[0], dict(v[1])) if isinstance(v, tuple) else v for k, v in PIPELINE[name].items()}
+    return {
+        k: (v[0], dict(v[1])) if isinstance(v, tuple) else (dict(v) if isinstance(v, dict) else v)
+        for k, v in PIPELINE[name].items()
+    }

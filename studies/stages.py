@@ -49,11 +49,10 @@ def tube(config: dict, out: Path, inputs: dict) -> dict:
     from evaders.value_tube import GameSolveConfig, game_policy
     from hjreach import store
 
-    world = WorldConfig()
+    world = _world(False, config)
     solve = GameSolveConfig(**config.get("game", {}))
-    _, key = game_policy(
-        world.pursuer, world.evader, world.capture_radius, world.horizon_s, solve, progress=False
-    )
+    _, key = game_policy(world.pursuer, world.evader, world.capture_radius, world.horizon_s,
+                         solve, progress=False, lag_tau=world.lag_tau)  # fmt: skip
     content = store.load(key, solve.cache_dir).attrs["content_hash"]
     return {"value_key": key, "content_hash": content}
 
@@ -110,13 +109,13 @@ def evaluate(config: dict, out: Path, inputs: dict) -> dict:
     """Pursuers x evaders on the fixed ICs, with the SPEC camera and filter (pursuers on true
     state ignore it; learned ones bring their own), or none if config["sensing"] is false;
     config["trajectories"]: keep every episode's states too. Writes eval.nc."""
-    from learning.eval.evaluate import DEFAULT_SENSING, write_netcdf
     from learning.eval.evaluate import evaluate as run_eval
+    from learning.eval.evaluate import write_netcdf
 
     ps = [pursuer_factory(p, config, inputs) for p in config["pursuers"]]
     params = {e: _evader_params(e, config, inputs) for e in config["evaders"]}
-    world = _world(any(p["kind"] == "teacher" for p in config["pursuers"]))
-    sensing = DEFAULT_SENSING if config.get("sensing", True) else None
+    world = _world(any(p["kind"] == "teacher" for p in config["pursuers"]), config)
+    sensing = _sensing(config) if config.get("sensing", True) else None
     ds = run_eval(ps, config["evaders"], config["ics"], 0, world=world, params=params,
                   sensing=sensing, trajectories=config.get("trajectories", False))  # fmt: skip
     write_netcdf(ds, out / EVAL_FILE)
@@ -140,7 +139,7 @@ def oracles(config: dict, out: Path, inputs: dict) -> dict:
         config["evaders"],
         config["ics"],
         0,
-        world=_world(False),
+        world=_world(False, config),
         params=params,
         clairvoyant=True,
         hji=True,
@@ -155,10 +154,19 @@ def oracles(config: dict, out: Path, inputs: dict) -> dict:
     }
 
 
-def _world(future: bool) -> WorldConfig:
-    """The evaluation world; the privileged future (a rollout per step for a reactive evader)
-    only where a teacher reads it. It changes no trajectory."""
-    return WorldConfig() if future else WorldConfig(future_steps=0)
+def _world(future: bool, config: dict) -> WorldConfig:
+    """The evaluation world, with the variant's overrides (config["world"]); the privileged
+    future (a rollout per step for a reactive evader) only where a teacher reads it. It
+    changes no trajectory."""
+    base = {} if future else {"future_steps": 0}
+    return WorldConfig(**base, **config.get("world", {}))
+
+
+def _sensing(config: dict):
+    """The SPEC camera and filter, with the variant's filter overrides (config["kalman"])."""
+    from learning.world.sensing import KalmanConfig, SensingConfig
+
+    return SensingConfig(kalman=KalmanConfig(**config.get("kalman", {})))
 
 
 def _nanmean(a) -> float:

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 import xarray as xr
@@ -104,6 +105,46 @@ def oracle_rows(ds: xr.Dataset, n_boot: int = 1000) -> list[dict]:
             row[st], row[st + "_lo"], row[st + "_hi"] = bootstrap(np.isfinite(t), t, st, n_boot)
         rows.append(row)
     return rows
+
+
+T_975 = {1: 12.71, 2: 4.30, 3: 3.18, 4: 2.78, 5: 2.57, 6: 2.45, 7: 2.36, 8: 2.31, 9: 2.26}
+
+
+def t_interval(xs) -> tuple[float, float, float]:
+    """Mean and 95 % Student-t interval over seeds (the finite values of xs)."""
+    xs = np.asarray([x for x in xs if math.isfinite(x)], float)
+    if xs.size == 0:
+        return math.nan, math.nan, math.nan
+    m = float(xs.mean())
+    if xs.size < 2:
+        return m, math.nan, math.nan
+    h = T_975.get(xs.size - 1, 1.96) * float(xs.std(ddof=1)) / math.sqrt(xs.size)
+    return m, m - h, m + h
+
+
+@dataclass(frozen=True)
+class Claim:
+    """A paper claim as one study measured it: `value` is (estimate, low, high) of its headline
+    measure (`measure` names it, the unit included), `holds` starts with yes, partly or no."""
+
+    id: str
+    paper: str
+    measured: str
+    holds: str
+    measure: str
+    value: tuple[float, float, float]
+
+    @property
+    def verdict(self) -> str:
+        """yes, partly, no, or - (not a verdict)."""
+        word = self.holds.split(":")[0].split(" ")[0]
+        return word if word in ("yes", "partly", "no") else "-"
+
+    def row(self) -> str:
+        return f"| {self.id} | {self.paper} | {self.measured} | {self.holds} |"
+
+
+CLAIMS_HEAD = ["| claim | paper | measured | holds |", "|---|---|---|---|"]
 
 
 def ci(row: dict, stat: str, digits: int = 2) -> str:

@@ -34,6 +34,7 @@ from studies import collect, tables  # noqa: E402
 from studies.cli import finish, run_study  # noqa: E402
 from studies.plan import MODES, TEST_EVADERS, TRAIN_EVADERS, Plan, student_label  # noqa: E402
 from studies.plots import capture_heatmaps  # noqa: E402
+from studies.tables import Claim, t_interval  # noqa: E402
 
 PROG = "python -m studies.train_vs_test_matrix"
 
@@ -104,18 +105,13 @@ def _rank_corr(a: np.ndarray, b: np.ndarray) -> float:
     return float(np.corrcoef(ra, rb)[0, 1]) if ra.std() > 0 and rb.std() > 0 else math.nan
 
 
-def c6(ds: xr.Dataset) -> list[str]:
+def c6_measures(ds: xr.Dataset) -> dict[str, dict]:
     """C6: a pursuer trained on the optimal but less diverse game evader overfits: its capture
     times against the random evader mirror those against the game evader. Measured per pursuer:
     the mean times vs random and vs game (uncaptured = the horizon), the Wasserstein-1 distance
-    between the two distributions, and their per-IC rank correlation."""
+    between the two distributions, and their per-IC rank correlation (each per seed)."""
     from scipy.stats import wasserstein_distance
 
-    lines = [
-        "| pursuer | mean t vs random [s] | mean t vs game [s] | W1(t vs random, t vs game) [s] "
-        "| per-IC rank correlation |",
-        "|---|---|---|---|---|",
-    ]
     found = {}
     for mode in MODES:
         for ev in TRAIN_EVADERS:
@@ -123,14 +119,38 @@ def c6(ds: xr.Dataset) -> list[str]:
             if p not in ds.pursuer.values:
                 continue
             tr, tg = _ttc_filled(ds, p, "random"), _ttc_filled(ds, p, "game")
-            corr = [_rank_corr(tr[s], tg[s]) for s in range(tr.shape[0])]
-            rho = float(np.mean([c for c in corr if math.isfinite(c)] or [math.nan]))
-            w1 = float(np.mean([wasserstein_distance(tr[s], tg[s]) for s in range(tr.shape[0])]))
-            found[p] = (tr.mean(), tg.mean(), w1, rho)
-            lines.append(
-                f"| {p} | {tr.mean():.2f} | {tg.mean():.2f} | {w1:.2f} | {rho:.2f} "
-                f"(seeds: {', '.join(f'{c:.2f}' for c in corr)}) |"
-            )
+            seeds = range(tr.shape[0])
+            found[p] = {
+                "t_random": tr.mean(1),
+                "t_game": tg.mean(1),
+                "w1": np.array([wasserstein_distance(tr[s], tg[s]) for s in seeds]),
+                "corr": np.array([_rank_corr(tr[s], tg[s]) for s in seeds]),
+            }
+    return found
+
+
+def _c6_verdict(g: dict, r: dict) -> tuple[bool, bool, str, float]:
+    """(slower, mirrors, verdict, rank correlation) of pi_game (g) against pi_rand (r)."""
+    rho = float(np.mean([c for c in g["corr"] if math.isfinite(c)] or [math.nan]))
+    slower = g["t_random"].mean() > r["t_random"].mean()
+    mirrors = rho >= 0.5 and g["w1"].mean() < 0.5 * r["w1"].mean()
+    return slower, mirrors, "yes" if slower and mirrors else ("partly" if slower else "no"), rho
+
+
+def c6(ds: xr.Dataset) -> list[str]:
+    lines = [
+        "| pursuer | mean t vs random [s] | mean t vs game [s] | W1(t vs random, t vs game) [s] "
+        "| per-IC rank correlation |",
+        "|---|---|---|---|---|",
+    ]
+    found = c6_measures(ds)
+    for p, f in found.items():
+        rho = float(np.mean([c for c in f["corr"] if math.isfinite(c)] or [math.nan]))
+        lines.append(
+            f"| {p} | {f['t_random'].mean():.2f} | {f['t_game'].mean():.2f} | "
+            f"{f['w1'].mean():.2f} | {rho:.2f} "
+            f"(seeds: {', '.join(f'{c:.2f}' for c in f['corr'])}) |"
+        )
     lines += [
         "",
         "Uncaptured episodes count as 20 s; W1 and the correlation are means over seeds.",
@@ -139,19 +159,37 @@ def c6(ds: xr.Dataset) -> list[str]:
         g, r = found.get(student_label("game", mode)), found.get(student_label("random", mode))
         if not (g and r):
             continue
-        slower = g[0] > r[0]
-        mirrors = g[3] >= 0.5 and g[2] < 0.5 * r[2]
-        verdict = "yes" if slower and mirrors else ("partly" if slower else "no")
+        slower, mirrors, verdict, rho = _c6_verdict(g, r)
         lines += [
             "",
-            f"C6 ({mode} observation): pi_game takes {g[0]:.2f} s against the random evader, "
-            f"pi_rand {r[0]:.2f} s ({'slower: it overfits' if slower else 'not slower'}). Its "
+            f"C6 ({mode} observation): pi_game takes {g['t_random'].mean():.2f} s against the "
+            f"random evader, pi_rand {r['t_random'].mean():.2f} s "
+            f"({'slower: it overfits' if slower else 'not slower'}). Its "
             f"times vs random {'do' if mirrors else 'do not'} mirror its times vs game (W1 "
-            f"{g[2]:.2f} s against pi_rand's {r[2]:.2f} s; rank correlation {g[3]:.2f}; "
-            "mirroring asks for a correlation >= 0.5 and half pi_rand's W1). "
+            f"{g['w1'].mean():.2f} s against pi_rand's {r['w1'].mean():.2f} s; rank correlation "
+            f"{rho:.2f}; mirroring asks for a correlation >= 0.5 and half pi_rand's W1). "
             f"Holds: {verdict}.",
         ]
     return lines
+
+
+def c6_claims(ds: xr.Dataset) -> list[Claim]:
+    """C6 per observation mode, its headline the rank correlation of pi_game's times vs
+    random and vs game (t-interval over seeds)."""
+    found, out = c6_measures(ds), []
+    for mode in MODES:
+        g, r = found.get(student_label("game", mode)), found.get(student_label("random", mode))
+        if not (g and r):
+            continue
+        slower, mirrors, verdict, rho = _c6_verdict(g, r)
+        out.append(Claim(
+            f"C6 {mode}", "pi_game overfits: its capture times vs random mirror those vs game",
+            f"pi_game vs random {g['t_random'].mean():.2f} s, pi_rand {r['t_random'].mean():.2f} "
+            f"s; rank correlation {rho:.2f}, W1 {g['w1'].mean():.2f} s vs pi_rand's "
+            f"{r['w1'].mean():.2f} s", verdict,
+            "pi_game: per-IC rank correlation, t vs random and t vs game", t_interval(g["corr"]),
+        ))  # fmt: skip
+    return out
 
 
 def main(argv=None) -> int:

@@ -22,7 +22,7 @@ from learning.agents.networks import (
     direct_actor_critic,
 )
 from learning.world.features import ActionScale, PartialObs, TeacherObs, student_obs
-from learning.world.sensing import camera
+from learning.world.sensing import SensingConfig, camera
 
 
 class TeacherPursuer(Pursuer):
@@ -94,8 +94,8 @@ class DirectPPOPursuer(TeacherPursuer):
     @classmethod
     def load(cls, checkpoint=None, field: str = "direct-ppo.checkpoint") -> DirectPPOPursuer:
         ck, where = _open(checkpoint, "direct-ppo", field)
-        fov, init = config_field(ck, "fov", where), config_field(ck, "kf_init", where)
-        return cls(direct_policy(ck, where), camera(fov, init))
+        init = config_field(ck, "kf_init", where)
+        return cls(direct_policy(ck, where), camera_of(ck, where, init))
 
 
 class StudentPursuer(Pursuer):
@@ -133,8 +133,7 @@ class StudentPursuer(Pursuer):
     def load(cls, checkpoint=None, field: str = "student.checkpoint") -> StudentPursuer:
         ck, where = _open(checkpoint, "student", field)
         student = student_net(ck, where)
-        sensing = camera(config_field(ck, "fov", where)) if student.mode == "partial" else None
-        return cls(student, sensing)
+        return cls(student, camera_of(ck, where) if student.mode == "partial" else None)
 
 
 def _open(checkpoint, kind: str, field: str) -> tuple[dict, str]:
@@ -145,6 +144,13 @@ def _open(checkpoint, kind: str, field: str) -> tuple[dict, str]:
             f"(e.g. --param {kind}.checkpoint=PATH)"
         )
     return checkpoints.load(checkpoint, kind, field), f"{field} = {str(checkpoint)!r}"
+
+
+def camera_of(ck: dict, where: str, init_mean: str = "truth") -> SensingConfig:
+    """The camera a checkpoint was trained with: its field of view, and its filter with the
+    overrides of its world variant (none in checkpoints from before variants)."""
+    kalman = dict(ck["config"].get("kalman_overrides") or {})
+    return camera(config_field(ck, "fov", where), **{"init_mean": init_mean, **kalman})
 
 
 def config_field(ck: dict, name: str, where: str):

@@ -19,11 +19,11 @@ import torch
 from torch import Tensor, nn
 
 from learning import checkpoints
-from learning.agents.learned import config_field, student_net
+from learning.agents.learned import camera_of, student_net
 from learning.agents.networks import Student
 from learning.world.env import WorldConfig
 from learning.world.features import rel_features, var_features
-from learning.world.sensing import KalmanFilter, SensingConfig, camera
+from learning.world.sensing import KalmanFilter, SensingConfig
 
 
 class StudentStep(nn.Module):
@@ -62,7 +62,7 @@ class Controller:
     def load(cls, checkpoint) -> Controller:
         ck = checkpoints.load(checkpoint, "student", "checkpoint")
         where = f"checkpoint = {str(checkpoint)!r}"
-        return cls(student_net(ck, where), camera(config_field(ck, "fov", where)))
+        return cls(student_net(ck, where), camera_of(ck, where))
 
     def reset(self, initial=None) -> None:
         """A new episode; `initial`: the prior mean (px, py, theta), used where the filter

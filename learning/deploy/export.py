@@ -22,12 +22,11 @@ import torch
 from torch import Tensor
 
 from learning import checkpoints
-from learning.agents.learned import config_field, student_net
+from learning.agents.learned import camera_of, config_field, student_net
 from learning.agents.networks import Student
 from learning.cli import OneLineParser
 from learning.deploy.controller import StudentStep
 from learning.world.env import WorldConfig
-from learning.world.sensing import camera
 
 INPUTS = ("estimate", "var", "detected", "prev_action", "h", "c")
 OUTPUTS = ("command", "action", "h_out", "c_out")
@@ -40,7 +39,7 @@ def example_inputs(student: Student) -> tuple[Tensor, ...]:
 
 
 def metadata(ck: dict, where: str, world: WorldConfig) -> dict:
-    sensing = camera(config_field(ck, "fov", where))
+    sensing = camera_of(ck, where)
     lim = world.pursuer
     return {
         "format": "hjpursuit.student-step/1",

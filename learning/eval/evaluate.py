@@ -23,6 +23,7 @@ import torch
 import xarray as xr
 
 import evaders as evaders_pkg
+from evaders.checks import ConfigError
 from evaders.value_tube import GameSolveConfig, game_policy, in_grid
 from learning import agents
 from learning.cli import OneLineParser
@@ -30,6 +31,7 @@ from learning.eval.clairvoyant import ClairvoyantSolver
 from learning.world.env import WorldConfig
 from learning.world.episodes import initial_conditions, run_episodes, sensing_for
 from learning.world.sensing import SensingConfig
+from learning.world.variants import world_overrides
 
 Spec = str | tuple[str, Callable[[], object]]
 DEFAULT_SENSING = SensingConfig()  # the SPEC camera and filter
@@ -324,17 +326,11 @@ def _param(text: str):
 
 
 def _world_override(text: str) -> tuple[str, object]:
-    key, sep, value = text.partition("=")
-    fields = WorldConfig.__dataclass_fields__
-    if not sep or key not in fields or key in ("num_envs", "seed", "auto_reset"):
-        raise argparse.ArgumentTypeError(
-            f"{text!r} is not KEY=VALUE of a WorldConfig field "
-            f"({', '.join(f for f in fields if f not in ('num_envs', 'seed', 'auto_reset'))})"
-        )
     try:
-        return key, json.loads(value)
-    except json.JSONDecodeError:
-        return key, value
+        ((key, value),) = world_overrides([text]).items()
+    except ConfigError as e:
+        raise argparse.ArgumentTypeError(str(e)) from None
+    return key, value
 
 
 def main(argv: Sequence[str] | None = None) -> int:

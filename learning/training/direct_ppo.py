@@ -30,7 +30,7 @@ from learning.training.ppo import PPOConfig
 from learning.training.teacher import PPORun
 from learning.world.env import WorldConfig
 from learning.world.features import PartialObs
-from learning.world.sensing import SensingConfig, camera
+from learning.world.sensing import SensingConfig
 
 
 @dataclass(frozen=True)
@@ -64,7 +64,7 @@ class DirectPPOConfig(presets.RunConfig):
             )
 
     def world(self, seed: int, num_envs: int | None = None) -> WorldConfig:
-        return WorldConfig(
+        return self.make_world(
             num_envs=num_envs or self.num_envs,
             future_steps=0,  # nobody sees the future
             stagger_start=True,
@@ -73,7 +73,7 @@ class DirectPPOConfig(presets.RunConfig):
         )
 
     def sensing(self) -> SensingConfig:
-        return camera(self.fov, self.kf_init)
+        return self.make_camera(self.fov, self.kf_init)
 
 
 def train(cfg: DirectPPOConfig, out: str | Path, **run) -> dict:

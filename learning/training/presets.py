@@ -14,6 +14,8 @@ import torch
 from evaders.checks import ConfigError, check_int, check_number
 from evaders.registry import no_imports
 from learning.checkpoints import relocate
+from learning.world.env import WorldConfig
+from learning.world.sensing import SensingConfig, camera
 
 PRESETS = ("smoke", "quick", "paper")
 
@@ -100,6 +102,10 @@ class PresetConfig:
         check_int(c, "eval_ics", self.eval_ics, 1)
         check_number(c, "max_minutes", self.max_minutes, 0.0, math.inf)
         check_device(c, self.device)
+        from learning.world.variants import KALMAN_FIELDS, WORLD_FIELDS, check_overrides
+
+        check_overrides(f"{c}.world_overrides", self.world_overrides, WORLD_FIELDS)
+        check_overrides(f"{c}.kalman_overrides", self.kalman_overrides, KALMAN_FIELDS)
 
     def to_dict(self) -> dict:
         return json.loads(json.dumps(dataclasses.asdict(self)))
@@ -149,6 +155,19 @@ class RunConfig(PresetConfig):
     eval_ics: int = 500
     max_minutes: float = 0.0  # stop after this much wall-clock; 0: no limit
     device: str = "cpu"
+    # a world variant (learning.world.variants): WorldConfig and KalmanConfig fields that
+    # replace the run's own, for its world and, where it has one, its camera's filter
+    world_overrides: dict = dataclasses.field(default_factory=dict)
+    kalman_overrides: dict = dataclasses.field(default_factory=dict)
+
+    def make_world(self, **base) -> WorldConfig:
+        """The run's world: its own fields (base), then the variant's overrides."""
+        return WorldConfig(**{**base, **self.world_overrides})
+
+    def make_camera(self, fov: float, init_mean: str = "truth") -> SensingConfig:
+        """The SPEC camera with this field of view [rad], and its filter with the variant's
+        overrides."""
+        return camera(fov, **{"init_mean": init_mean, **self.kalman_overrides})
 
 
 def check_device(owner: str, device: str) -> None:

@@ -37,7 +37,7 @@ from learning.training.teacher import load_teacher
 from learning.world.env import PursuitEvasionEnv, WorldConfig
 from learning.world.episodes import capture_stats
 from learning.world.features import ActionScale, student_obs
-from learning.world.sensing import SensingConfig, camera
+from learning.world.sensing import SensingConfig
 
 GAME_TEACHER = "game"  # the HJI game pursuer (learning.agents.game), instead of a checkpoint
 
@@ -113,11 +113,12 @@ class StudentConfig(presets.RunConfig):
         return None if self.teacher == GAME_TEACHER else load_teacher(self.teacher)[1]
 
     def sensing(self) -> SensingConfig | None:
-        return camera(self.fov) if self.mode == "partial" else None
+        return self.make_camera(self.fov) if self.mode == "partial" else None
 
     def world(self, seed: int, num_envs: int | None = None) -> WorldConfig:
+        """The teacher's world (its future, lag and variant), then the student's own variant."""
         t = self.teacher_config
-        return WorldConfig(
+        base = dict(
             num_envs=num_envs or self.num_envs,
             future_steps=t.future_steps if t else 0,  # the game teacher reads no future
             lag_tau=t.lag_tau if t else 0.0,
@@ -125,6 +126,7 @@ class StudentConfig(presets.RunConfig):
             seed=seed,
             device=self.device,
         )
+        return self.make_world(**{**base, **(t.world_overrides if t else {})})
 
     def beta(self, it: int) -> float:
         span = self.beta_decay * self.iterations

@@ -63,7 +63,7 @@ class TeacherConfig(presets.RunConfig):
         return None  # the teacher sees the true state
 
     def world(self, seed: int, num_envs: int | None = None) -> WorldConfig:
-        return WorldConfig(
+        return self.make_world(
             num_envs=num_envs or self.num_envs,
             future_steps=self.future_steps,
             lag_tau=self.lag_tau,

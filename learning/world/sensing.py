@@ -213,6 +213,8 @@ class KalmanFilter:
         self.update(y_t, detected)
 
 
-def camera(fov: float, init_mean: str = "truth") -> SensingConfig:
-    """The SPEC camera and filter with another field of view [rad] and initial filter mean."""
-    return SensingConfig(detector=DetectorConfig(fov=fov), kalman=KalmanConfig(init_mean=init_mean))
+def camera(fov: float, init_mean: str = "truth", **kalman) -> SensingConfig:
+    """The SPEC camera and filter with another field of view [rad], initial filter mean and
+    any other KalmanConfig fields."""
+    kf = KalmanConfig(**{"init_mean": init_mean, **kalman})
+    return SensingConfig(detector=DetectorConfig(fov=fov), kalman=kf)

@@ -1,0 +1,152 @@
+"""World variants (learning.world.variants) through the studies' stage keys and into the runs."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from evaders.checks import ConfigError
+from learning.training.student import StudentConfig
+from learning.training.teacher import TeacherConfig
+from learning.world.env import WorldConfig, spawn
+from learning.world.variants import VARIANTS, spawn_prior_var, variant, world_overrides
+from studies import adaptation, direct_ppo, distillation, pipeline, train_vs_test_matrix
+from studies.plan import Plan
+from studies.presets import pipeline_preset
+
+
+def plan_keys(name: str = "ideal", world: dict | None = None, with_variant: bool = True):
+    """Stage name -> key of every stage the pipeline studies plan, in a variant's world."""
+    p = pipeline_preset("smoke")
+    p["seeds"] = [0]
+    if with_variant:
+        v = variant(name, world)
+        p["variant"] = {"name": v.name, "world": v.world, "kalman": v.kalman}
+    plan = Plan(p)
+    for study in (train_vs_test_matrix, distillation, adaptation, direct_ppo):
+        study.build(plan)
+    return {s.name: k for s, k in zip(plan.all(), _keys(plan), strict=True)}, plan
+
+
+def _keys(plan):
+    k = pipeline.keys(plan.all())
+    return [k[s.name] for s in plan.all()]
+
+
+def test_the_ideal_world_keeps_the_keys_of_before_variants():
+    ideal, _ = plan_keys("ideal")
+    before, _ = plan_keys(with_variant=False)
+    assert ideal == before
+
+
+def test_variants_that_differ_only_in_sensing_share_what_does_not_sense():
+    ideal, plan = plan_keys("ideal")
+    blind, _ = plan_keys("blind")
+    assert ideal.keys() == blind.keys()
+    shared = {n for n in ideal if ideal[n] == blind[n]}
+    teachers = {n for n in ideal if n.startswith("teacher/")}
+    assert teachers and teachers <= shared  # the full-observation teachers
+    assert {"tube", "marl", "oracles"} <= shared
+    assert {n for n in ideal if n.startswith("student/full-")} <= shared
+    # what senses differs, and so does everything downstream of it
+    sensing = {n for n in ideal if n.startswith(("student/partial-", "direct_ppo/", "finetune/"))}
+    assert sensing and not sensing & shared
+    assert "eval/reference" not in shared  # pure-pursuit-kf reads the stage's filter
+    by_name = {s.name: s for s in plan.all()}
+    for name in shared:  # a shared stage needs only shared stages
+        assert set(by_name[name].needs.values()) <= shared, name
+
+
+def test_a_world_override_changes_every_stage_key():
+    ideal, _ = plan_keys("ideal")
+    wider, _ = plan_keys("ideal", {"capture_radius": 1.0})
+    legged, _ = plan_keys("legged")
+    blind_wider, _ = plan_keys("blind", {"capture_radius": 1.0})
+    for other in (wider, legged, blind_wider):
+        assert other.keys() == ideal.keys()
+        assert all(other[n] != ideal[n] for n in ideal)
+    assert all(wider[n] != legged[n] for n in ideal)
+    # and sensing still separates the two worlds with the same override
+    assert any(wider[n] == blind_wider[n] for n in ideal)
+    assert any(wider[n] != blind_wider[n] for n in ideal)
+
+
+def test_the_variant_reaches_the_training_configs(tmp_path):
+    _, plan = plan_keys("blind", {"capture_radius": 1.0})
+    stages = {s.name: s for s in plan.all()}
+    t = TeacherConfig(**stages["teacher/random/s0"].config["values"])
+    assert t.world(0).capture_radius == 1.0 and t.sensing() is None
+    values = stages["student/partial-game/s0"].config["values"]
+    s = StudentConfig(**values)  # the game teacher: no checkpoint to read
+    assert s.world(0).capture_radius == 1.0
+    kf = s.sensing().kalman
+    assert kf.init_mean == "zero" and kf.initial_var == pytest.approx(spawn_prior_var())
+    full = StudentConfig(**stages["student/full-game/s0"].config["values"])
+    assert (
+        full.sensing() is None
+        and "kalman_overrides" not in stages["student/full-game/s0"].config["values"]
+    )
+    legged = TeacherConfig(**dict(t.to_dict(), world_overrides=VARIANTS["legged"].world))
+    assert legged.world(0).lag_tau == VARIANTS["legged"].world["lag_tau"] > 0
+
+
+def test_spawn_prior_is_the_spawn_distributions_moments():
+    g = torch.Generator().manual_seed(0)
+    x = spawn(WorldConfig(), 400_000, g)
+    want = spawn_prior_var()
+    assert x[:, :2].mean(0).abs().max() < 0.02
+    for i in range(3):
+        assert float(x[:, i].var()) == pytest.approx(want[i], rel=0.01)
+    assert want[2] == pytest.approx(math.pi**2 / 3)
+
+
+def test_bad_variants_are_clear_errors():
+    with pytest.raises(ConfigError, match="not one of"):
+        variant("moon")
+    with pytest.raises(ConfigError, match="capture_radiu"):
+        world_overrides(["capture_radiu=1"])
+    with pytest.raises(ConfigError, match="num_envs"):
+        variant("ideal", {"num_envs": 3})
+    with pytest.raises(ConfigError, match="world_overrides"):
+        TeacherConfig(world_overrides={"seed": 3})
+    with pytest.raises(ConfigError, match="kalman_overrides"):
+        TeacherConfig(kalman_overrides={"fov": 1.0})
+    assert world_overrides(["lag_tau=0.3", "capture_radius=1"]) == {
+        "lag_tau": 0.3,
+        "capture_radius": 1,
+    }
+
+
+def test_a_checkpoint_brings_the_filter_of_its_variant():
+    from learning.agents.learned import camera_of
+
+    blind = VARIANTS["blind"].kalman
+    ck = {"config": {"fov": 1.0, "kalman_overrides": dict(blind, initial_var=[9.0, 9.0, 3.0])}}
+    cam = camera_of(ck, "test")
+    assert cam.detector.fov == 1.0
+    assert cam.kalman.init_mean == "zero" and cam.kalman.initial_var == (9.0, 9.0, 3.0)
+    before = camera_of({"config": {"fov": 1.0}}, "test")  # a checkpoint from before variants
+    assert before.kalman.init_mean == "truth" and before.kalman.initial_var == (1.0, 1.0, 1.0)
+
+
+def test_the_cli_names_the_variant_and_its_folder(tmp_path, capsys):
+    args = ["--preset", "smoke", "--cache", str(tmp_path / "c")]
+    assert train_vs_test_matrix.main([*args, "--variant", "moon"]) == 2
+    assert "--variant 'moon' is not one of ideal" in capsys.readouterr().err
+    assert train_vs_test_matrix.main([*args, "--world", "radius=1"]) == 2
+    assert "--world 'radius=1' is not KEY=VALUE" in capsys.readouterr().err
+
+    from learning.cli import OneLineParser
+    from studies.cli import add_variant_arguments, resolve_variant
+
+    ap = OneLineParser()
+    add_variant_arguments(ap, "results/x")
+    a = ap.parse_args(["--variant", "legged", "--world", "capture_radius=1.0"])
+    v = resolve_variant(a)
+    assert v["world"] == {"lag_tau": VARIANTS["legged"].world["lag_tau"], "capture_radius": 1.0}
+    assert str(a.out).startswith("results/x-legged_capture_radius=1.0")
+    a = ap.parse_args([])
+    assert resolve_variant(a) == {"name": "ideal", "world": {}, "kalman": {}}
+    assert str(a.out) == "results/x"
