@@ -13,6 +13,7 @@ import pytest
 import torch
 
 from learning import agents
+from learning.agents.learned import StudentPursuer
 from learning.deploy.controller import Controller
 from learning.training.student import StudentConfig
 from learning.training.student import train as train_student
@@ -148,3 +149,46 @@ def test_a_detection_log_replays_to_the_controllers_commands(student_ck, tmp_pat
     assert got.shape == (30, 3)
     (tmp_path / "bad.csv").write_text("time,px\n0,1\n")
     assert replay_log.main([*argv[:2], "--log", str(tmp_path / "bad.csv"), "--out", "x"]) == 2
+
+
+@pytest.fixture(scope="module")
+def reset_ck(tmp_path_factory):
+    """A student whose LSTM state is zeroed every 7 steps, as the release's is every 10."""
+    torch.set_num_threads(1)
+    root = tmp_path_factory.mktemp("deploy-reset")
+    t = train_teacher(TeacherConfig.from_preset("smoke", iterations=2), root / "t", progress=False)
+    cfg = StudentConfig.from_preset(
+        "smoke", teacher=str(t["checkpoint"]), iterations=4, fov=1.2, memory_reset=7
+    )
+    return train_student(cfg, root / "s", progress=False)["checkpoint"]
+
+
+def test_a_memory_reset_is_kept_by_the_pursuer_the_controller_and_the_runtime(reset_ck, tmp_path):
+    from learning.deploy.export import export
+    from learning.deploy.runtime import OnnxController
+
+    batched, single, _, running, (ics, seen) = play(reset_ck, closed_loop=False)
+    np.testing.assert_allclose(single[running], batched[running], rtol=0, atol=2e-5)
+    onnx_file = export(reset_ck, "onnx", tmp_path / "s.onnx")
+    robots = [OnnxController(onnx_file) for _ in range(50)]
+    for r, ic in zip(robots, ics[:50], strict=True):
+        r.reset(initial=tuple(ic.tolist()))
+    ort = np.stack([[r.step(d) for r, d in zip(robots, step[:50], strict=True)] for step in seen])
+    np.testing.assert_allclose(ort[running[:, :50]], single[:, :50][running[:, :50]], atol=1e-5)
+
+    # the reset matters: the same weights that never forget act otherwise after step 7
+    forgetful = agents.make("student", checkpoint=reset_ck)
+    assert forgetful.memory_reset == 7
+    keeps = StudentPursuer(forgetful.student, forgetful.sensing)
+    world = WorldConfig(num_envs=N_ICS, auto_reset=False, future_steps=0)
+    env = PursuitEvasionEnv(world, "dubins", sensing=keeps.sensing)
+    obs = env.reset(initial=ics)
+    keeps.bind(world)
+    with torch.inference_mode():
+        u = [keeps.act(obs)]
+        for _ in range(9):
+            obs, *_ = env.step(torch.as_tensor(batched[len(u) - 1]))
+            u.append(keeps.act(obs))
+    u = torch.stack(u).numpy()
+    np.testing.assert_allclose(u[:7], batched[:7], atol=2e-5)  # the same until the first reset
+    assert np.abs(u[7:] - batched[7:10]).max() > 1e-3

@@ -100,12 +100,14 @@ class DirectPPOPursuer(TeacherPursuer):
 
 class StudentPursuer(Pursuer):
     """A DAgger student. Partial students act on the Kalman estimate, with the camera they were
-    trained with; full students on true state."""
+    trained with; full students on true state. memory_reset = k: the LSTM state is zeroed
+    every k steps of an episode, as in its training (StudentConfig.memory_reset)."""
 
-    def __init__(self, student: Student, sensing=None):
+    def __init__(self, student: Student, sensing=None, memory_reset: int = 0):
         self.student = student
         self.source = "estimate" if student.mode == "partial" else "truth"
         self.sensing = sensing
+        self.memory_reset = int(memory_reset)
 
     def bind(self, config) -> None:
         super().bind(config)
@@ -125,7 +127,8 @@ class StudentPursuer(Pursuer):
         if self.source == "estimate":
             self.state(obs)  # a clear error when the world has no sensing
         inp = torch.cat((student_obs(self.student.mode, obs), self.prev), -1)
-        _, a, self.hidden = self.student.step(inp, self.hidden)
+        fresh = None if not self.memory_reset else obs.step % self.memory_reset == 0
+        _, a, self.hidden = self.student.step(inp, self.hidden, fresh)
         self.prev = a.clamp(-1.0, 1.0)
         return self.scale.to_command(self.prev).to(obs.rel.dtype)
 
@@ -133,7 +136,8 @@ class StudentPursuer(Pursuer):
     def load(cls, checkpoint=None, field: str = "student.checkpoint") -> StudentPursuer:
         ck, where = _open(checkpoint, "student", field)
         student = student_net(ck, where)
-        return cls(student, camera_of(ck, where) if student.mode == "partial" else None)
+        sensing = camera_of(ck, where) if student.mode == "partial" else None
+        return cls(student, sensing, memory_reset_of(ck))
 
 
 def _open(checkpoint, kind: str, field: str) -> tuple[dict, str]:
@@ -144,6 +148,12 @@ def _open(checkpoint, kind: str, field: str) -> tuple[dict, str]:
             f"(e.g. --param {kind}.checkpoint=PATH)"
         )
     return checkpoints.load(checkpoint, kind, field), f"{field} = {str(checkpoint)!r}"
+
+
+def memory_reset_of(ck: dict) -> int:
+    """Every how many steps a student checkpoint's LSTM state is zeroed (0: only at an
+    episode's start; checkpoints from before the option)."""
+    return int(ck["config"].get("memory_reset") or 0)
 
 
 def camera_of(ck: dict, where: str, init_mean: str = "truth") -> SensingConfig:

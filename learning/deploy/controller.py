@@ -19,7 +19,7 @@ import torch
 from torch import Tensor, nn
 
 from learning import checkpoints
-from learning.agents.learned import camera_of, student_net
+from learning.agents.learned import camera_of, memory_reset_of, student_net
 from learning.agents.networks import Student
 from learning.world.env import WorldConfig
 from learning.world.features import rel_features, var_features
@@ -50,9 +50,11 @@ class StudentStep(nn.Module):
 class Controller:
     """The filter here, the network a StudentStep (or its TorchScript export, as `net`)."""
 
-    def __init__(self, student: Student, sensing: SensingConfig, world: WorldConfig | None = None):
+    def __init__(self, student: Student, sensing: SensingConfig, world: WorldConfig | None = None,
+                 memory_reset: int = 0):  # fmt: skip
         self.student = student.eval()
         self.sensing = sensing
+        self.memory_reset = memory_reset  # zero the LSTM state every this many steps
         self.world = world or WorldConfig(num_envs=1)
         self.net = StudentStep(self.student, self.world)
         self.kf = KalmanFilter(sensing.kalman, 1, self.world.dt)
@@ -62,7 +64,7 @@ class Controller:
     def load(cls, checkpoint) -> Controller:
         ck = checkpoints.load(checkpoint, "student", "checkpoint")
         where = f"checkpoint = {str(checkpoint)!r}"
-        return cls(student_net(ck, where), camera_of(ck, where))
+        return cls(student_net(ck, where), camera_of(ck, where), memory_reset=memory_reset_of(ck))
 
     def reset(self, initial=None) -> None:
         """A new episode; `initial`: the prior mean (px, py, theta), used where the filter
@@ -73,6 +75,7 @@ class Controller:
         self.prev = torch.zeros(1, 2)
         self.applied = None  # the command given last, as the robot executes it
         self.detected = torch.zeros(1, 1)
+        self.t = 0  # steps of this episode so far
 
     @torch.no_grad()
     def step(self, detection) -> tuple[float, float]:
@@ -82,6 +85,9 @@ class Controller:
             y = torch.tensor(detection if detection is not None else (0.0, 0.0, 0.0))
             self.kf.step(u, y.view(3, 1).float(), self.detected[:, 0].bool())
         kf = self.kf
+        if self.memory_reset and self.t % self.memory_reset == 0:
+            self.hidden = self.student.init_hidden(1)
+        self.t += 1
         self.applied, self.prev, *self.hidden = self.net(kf.mean, kf.var, self.detected,
                                                          self.prev, *self.hidden)  # fmt: skip
         v, w = self.applied[0].tolist()

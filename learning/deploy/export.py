@@ -22,7 +22,7 @@ import torch
 from torch import Tensor
 
 from learning import checkpoints
-from learning.agents.learned import camera_of, config_field, student_net
+from learning.agents.learned import camera_of, config_field, memory_reset_of, student_net
 from learning.agents.networks import Student
 from learning.cli import OneLineParser
 from learning.deploy.controller import StudentStep
@@ -47,6 +47,7 @@ def metadata(ck: dict, where: str, world: WorldConfig) -> dict:
         "lstm_hidden": config_field(ck, "net", where)["lstm_hidden"],
         "kalman": dataclasses.asdict(sensing.kalman),
         "fov": sensing.detector.fov,
+        "memory_reset": memory_reset_of(ck),  # zero h, c every this many steps (0: never)
         "bounds": {"v": list(lim.v), "w": list(lim.w)},
         "inputs": list(INPUTS),
         "outputs": list(OUTPUTS),

@@ -78,6 +78,7 @@ class OnnxController:
         self.prev = np.zeros((1, 2), F)
         self.applied = None
         self.detected = False
+        self.t = 0  # steps of this episode so far
 
     def step(self, detection) -> tuple[float, float]:
         if self.applied is not None:
@@ -85,6 +86,10 @@ class OnnxController:
             self.detected = detection is not None
             y = np.asarray(detection if self.detected else (0.0, 0.0, 0.0), F)
             self.kf.step(u, y, self.detected)
+        k = self.meta.get("memory_reset", 0)
+        if k and self.t % k == 0:
+            self.h[:], self.c[:] = 0.0, 0.0
+        self.t += 1
         feeds = {
             "estimate": self.kf.mean[None],
             "var": self.kf.var[None],

@@ -6,12 +6,13 @@ the Kalman filter's mean and covariance under a limited field of view ("partial"
     python -m learning.student --teacher game --mode partial --out runs/student-game
 
 The student's LSTM reads, every step, its observation and the action it took last, and keeps
-its state over the whole episode: it is zeroed only where an episode starts, never every
-rollout (the release restarts it every 10 steps). Each iteration rolls the world forward
-`chunk_steps` steps (the executed action is the teacher's with probability beta, else the
-student's), then takes one truncated-BPTT step over the chunk from the LSTM state the chunk
-began with. Loss: MSE(z_hat, z*) + MSE(a, a_teacher) with z* = E*(future) of a lookahead
-teacher; action only for teachers without a latent (reactive, the HJI game pursuer).
+its state over the whole episode: by default it is zeroed only where an episode starts, never
+every rollout; memory_reset = k zeroes it every k steps as well, as the release does (k = 10).
+Each iteration rolls the world forward `chunk_steps` steps (the executed action is the
+teacher's with probability beta, else the student's), then takes one truncated-BPTT step over
+the chunk from the LSTM state the chunk began with. Loss: MSE(z_hat, z*) + MSE(a, a_teacher)
+with z* = E*(future) of a lookahead teacher; action only for teachers without a latent
+(reactive, the HJI game pursuer).
 Segments, checkpoints and resume: learning.training.loop. The trained student plays as
 `agents.make("student", checkpoint=...)`.
 """
@@ -53,6 +54,7 @@ class StudentConfig(presets.RunConfig):
     num_envs: int = 256
     iterations: int = 1500
     chunk_steps: int = 20  # steps per rollout and per truncated-BPTT window
+    memory_reset: int = 0  # zero the LSTM state every this many steps (release: 10); 0: never
     lr: float = 5e-3
     lr_milestones: tuple[float, float] = (0.4, 0.8)  # fractions of the run
     lr_decay: float = 0.2
@@ -73,6 +75,7 @@ class StudentConfig(presets.RunConfig):
         check_choice(c, "mode", self.mode, ("full", "partial"))
         self.check_run()
         check_int(c, "chunk_steps", self.chunk_steps, 1)
+        check_int(c, "memory_reset", self.memory_reset, 0)
         check_number(c, "lr", self.lr, 0.0, 1.0, lo_open=True)
         for i, m in enumerate(self.lr_milestones):
             check_number(c, f"lr_milestones[{i}]", m, 0.0, 1.0)
@@ -166,15 +169,17 @@ class TeacherLabels:
 
 class DaggerRollout:
     """The world of one segment and the rollout state carried across its chunks: the LSTM
-    state, the previous action and the episode-start flags of every environment. Built from
-    the segment's world (its seed also seeds the beta draws)."""
+    state, the previous action and the episode-start flags of every environment (also set
+    every memory_reset steps, where the LSTM state is zeroed too). Built from the segment's
+    world (its seed also seeds the beta draws)."""
 
     def __init__(self, student: Student, labels: TeacherLabels, world: WorldConfig, evader,
                  sensing: SensingConfig | None, evader_params: dict | None = None,
-                 update_norm: bool = True):  # fmt: skip
+                 update_norm: bool = True, memory_reset: int = 0):  # fmt: skip
         dev = torch.device(world.device)
         n = world.num_envs
         self.student, self.labels, self.update_norm = student, labels, update_norm
+        self.memory_reset = memory_reset
         self.env = PursuitEvasionEnv(world, evader, sensing=sensing, **(evader_params or {}))
         labels.bind(world)
         self.scale = ActionScale(world.pursuer, device=dev)
@@ -217,6 +222,8 @@ class DaggerRollout:
                 labels.pursuer.reset(done)
             prev = a * (~done).unsqueeze(-1)
             starts = done
+            if self.memory_reset:
+                starts = starts | (env.step_count % self.memory_reset == 0)
         self.obs, self.hidden, self.prev, self.starts = obs, hidden, prev, starts
         return {
             "inputs": torch.stack(inputs),
@@ -248,7 +255,7 @@ def load_student(path, field: str = "student") -> tuple[Student, StudentConfig]:
 
 def evaluate_student(student: Student, cfg: StudentConfig, n_ics: int, evader: str | None = None):
     """(capture rate, mean time-to-capture) on the fixed ICs (seed 0) in the student's mode."""
-    pursuer = StudentPursuer(student, cfg.sensing())
+    pursuer = StudentPursuer(student, cfg.sensing(), cfg.memory_reset)
     return capture_stats(loop.greedy_episodes(pursuer, cfg, student, n_ics, evader))
 
 
@@ -282,7 +289,8 @@ class DaggerRun(loop.Training):
         scfg = self.scfg
         cfg, world = self.cfg, scfg.world(seed, self.cfg.num_envs)
         self.roll = DaggerRollout(self.student, self.labels, world, cfg.evader, scfg.sensing(),
-                                  cfg.evader_params, self.update_norm)  # fmt: skip
+                                  cfg.evader_params, self.update_norm,
+                                  scfg.memory_reset)  # fmt: skip
 
     def step(self, loss: Tensor, max_grad_norm: float) -> None:
         self.opt.zero_grad(set_to_none=True)
@@ -311,7 +319,7 @@ class DaggerRun(loop.Training):
         }
 
     def evaluate(self) -> dict:
-        pursuer = StudentPursuer(self.student, self.scfg.sensing())
+        pursuer = StudentPursuer(self.student, self.scfg.sensing(), self.scfg.memory_reset)
         return loop.greedy_eval(pursuer, self.scfg, self.student, self.cfg.eval_ics)
 
     def postfix(self, row: dict) -> dict:
@@ -337,7 +345,7 @@ main = training_cli(
     __doc__,
     StudentConfig,
     train,
-    ("teacher", "mode", "evader", "beta_start", "beta_end", "beta_decay"),
+    ("teacher", "mode", "evader", "beta_start", "beta_end", "beta_decay", "memory_reset"),
     required=("teacher",),
 )
 
