@@ -118,6 +118,13 @@ def ci(xs) -> tuple[float, float, float]:
     return float(xs.mean()), float(lo), float(hi)
 
 
+def ratio_ci(pairs) -> tuple[float, float, float]:
+    """after / before of the seeds' mean captures per minute, as the verdict reads it, with a
+    95 % bootstrap interval over seeds."""
+    b, a = (np.asarray([p[i] for p in pairs], float)[:, None] for i in (0, 1))
+    return tables.resample(lambda x, y: times(float(x.mean()), float(y.mean())), b, a, n=2000)
+
+
 def claims(runs: dict[str, dict[int, list[dict]]]) -> list[str]:
     lines, found = measured(runs)
     return [
@@ -169,7 +176,7 @@ def measured(runs: dict[str, dict[int, list[dict]]]) -> tuple[list[str], list[ta
             f"captures/min {before['random'][0]:.2f} -> {budget['random'][0]:.2f} (x{x:.2f})",
             "yes" if x >= 3 else ("partly: improves, less than 3x" if x > 1 else "no"),
             "pi_rand: captures/min after 5 min / before",
-            ci([times(b, a) for b, a in per_seed["random"]]),
+            ratio_ci(per_seed["random"]),
         ))  # fmt: skip
     if r and m:
         starts = before["marl"][0] > before["random"][0]

@@ -129,9 +129,14 @@ def c6_measures(ds: xr.Dataset) -> dict[str, dict]:
     return found
 
 
+def _rho(f: dict) -> float:
+    """The per-IC rank correlation, averaged over the seeds where it is defined."""
+    return float(np.mean([c for c in f["corr"] if math.isfinite(c)] or [math.nan]))
+
+
 def _c6_verdict(g: dict, r: dict) -> tuple[bool, bool, str, float]:
     """(slower, mirrors, verdict, rank correlation) of pi_game (g) against pi_rand (r)."""
-    rho = float(np.mean([c for c in g["corr"] if math.isfinite(c)] or [math.nan]))
+    rho = _rho(g)
     slower = g["t_random"].mean() > r["t_random"].mean()
     mirrors = rho >= 0.5 and g["w1"].mean() < 0.5 * r["w1"].mean()
     return slower, mirrors, "yes" if slower and mirrors else ("partly" if slower else "no"), rho
@@ -145,10 +150,9 @@ def c6(ds: xr.Dataset) -> list[str]:
     ]
     found = c6_measures(ds)
     for p, f in found.items():
-        rho = float(np.mean([c for c in f["corr"] if math.isfinite(c)] or [math.nan]))
         lines.append(
             f"| {p} | {f['t_random'].mean():.2f} | {f['t_game'].mean():.2f} | "
-            f"{f['w1'].mean():.2f} | {rho:.2f} "
+            f"{f['w1'].mean():.2f} | {_rho(f):.2f} "
             f"(seeds: {', '.join(f'{c:.2f}' for c in f['corr'])}) |"
         )
     lines += [

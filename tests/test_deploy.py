@@ -192,3 +192,35 @@ def test_a_memory_reset_is_kept_by_the_pursuer_the_controller_and_the_runtime(re
     u = torch.stack(u).numpy()
     np.testing.assert_allclose(u[:7], batched[:7], atol=2e-5)  # the same until the first reset
     assert np.abs(u[7:] - batched[7:10]).max() > 1e-3
+
+
+def test_training_forgets_where_the_pursuer_does(reset_ck):
+    """DAgger's rollout zeroes the LSTM state (its starts flags) exactly where the batched
+    pursuer does at evaluation: every memory_reset steps of each episode's own clock, which
+    the staggered training clocks do not share."""
+    from learning.training.student import DaggerRollout, TeacherLabels, load_student
+
+    student, cfg = load_student(reset_ck)
+    world = cfg.world(3, 64)
+    assert world.stagger_start
+    roll = DaggerRollout(student, TeacherLabels(cfg), world, cfg.evader, cfg.sensing(),
+                         memory_reset=cfg.memory_reset)  # fmt: skip
+    env, seen = roll.env, []
+    step = student.step
+
+    def spy(inp, hidden, starts=None):
+        seen.append((starts.clone(), env.step_count.clone()))
+        return step(inp, hidden, starts)
+
+    student.step = spy
+    try:
+        roll.chunk(30)
+    finally:
+        del student.step
+    first, *rest = seen
+    assert first[0].all()  # a segment starts every memory afresh
+    resets = 0
+    for starts, clock in rest:
+        torch.testing.assert_close(starts, clock % 7 == 0)
+        resets += int(starts.sum())
+    assert resets > 64 * 29 / 7 * 0.8  # every environment forgot about every 7 steps

@@ -150,3 +150,17 @@ def test_the_cli_names_the_variant_and_its_folder(tmp_path, capsys):
     a = ap.parse_args([])
     assert resolve_variant(a) == {"name": "ideal", "world": {}, "kalman": {}}
     assert str(a.out) == "results/x"
+
+
+def test_bad_world_values_fail_before_anything_runs(tmp_path, capsys):
+    args = ["--preset", "smoke", "--cache", str(tmp_path / "c")]
+    for bad, says in (("lag_tau=abc", "is not a number"), ("capture_radius=-1", "outside")):
+        assert train_vs_test_matrix.main([*args, "--world", bad]) == 2
+        assert says in capsys.readouterr().err
+    assert not (tmp_path / "c").exists()
+    # the blind prior follows a --world spawn rule
+    wide = variant("blind", {"spawn_radius": [2.0, 10.0]})
+    assert wide.kalman["initial_var"] == pytest.approx(
+        spawn_prior_var(WorldConfig(spawn_radius=(2.0, 10.0)))
+    )
+    assert VARIANTS["blind"].kalman["initial_var"] == pytest.approx(spawn_prior_var())

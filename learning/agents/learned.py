@@ -21,6 +21,7 @@ from learning.agents.networks import (
     StudentNetConfig,
     direct_actor_critic,
 )
+from learning.world.env import WorldConfig
 from learning.world.features import ActionScale, PartialObs, TeacherObs, student_obs
 from learning.world.sensing import SensingConfig, camera
 
@@ -148,6 +149,12 @@ def _open(checkpoint, kind: str, field: str) -> tuple[dict, str]:
             f"(e.g. --param {kind}.checkpoint=PATH)"
         )
     return checkpoints.load(checkpoint, kind, field), f"{field} = {str(checkpoint)!r}"
+
+
+def world_of(ck: dict, num_envs: int = 1) -> WorldConfig:
+    """The world a checkpoint was trained in, as far as one robot needs it (its step, bounds
+    and lag): the defaults with the overrides of its world variant."""
+    return WorldConfig(num_envs=num_envs, **(ck["config"].get("world_overrides") or {}))
 
 
 def memory_reset_of(ck: dict) -> int:

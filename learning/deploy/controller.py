@@ -19,7 +19,7 @@ import torch
 from torch import Tensor, nn
 
 from learning import checkpoints
-from learning.agents.learned import camera_of, memory_reset_of, student_net
+from learning.agents.learned import camera_of, memory_reset_of, student_net, world_of
 from learning.agents.networks import Student
 from learning.world.env import WorldConfig
 from learning.world.features import rel_features, var_features
@@ -54,7 +54,7 @@ class Controller:
                  memory_reset: int = 0):  # fmt: skip
         self.student = student.eval()
         self.sensing = sensing
-        self.memory_reset = memory_reset  # zero the LSTM state every this many steps
+        self.memory_reset = memory_reset  # as in training (StudentConfig.memory_reset)
         self.world = world or WorldConfig(num_envs=1)
         self.net = StudentStep(self.student, self.world)
         self.kf = KalmanFilter(sensing.kalman, 1, self.world.dt)
@@ -64,7 +64,7 @@ class Controller:
     def load(cls, checkpoint) -> Controller:
         ck = checkpoints.load(checkpoint, "student", "checkpoint")
         where = f"checkpoint = {str(checkpoint)!r}"
-        return cls(student_net(ck, where), camera_of(ck, where), memory_reset=memory_reset_of(ck))
+        return cls(student_net(ck, where), camera_of(ck, where), world_of(ck), memory_reset_of(ck))
 
     def reset(self, initial=None) -> None:
         """A new episode; `initial`: the prior mean (px, py, theta), used where the filter

@@ -22,7 +22,13 @@ import torch
 from torch import Tensor
 
 from learning import checkpoints
-from learning.agents.learned import camera_of, config_field, memory_reset_of, student_net
+from learning.agents.learned import (
+    camera_of,
+    config_field,
+    memory_reset_of,
+    student_net,
+    world_of,
+)
 from learning.agents.networks import Student
 from learning.cli import OneLineParser
 from learning.deploy.controller import StudentStep
@@ -60,7 +66,7 @@ def export(checkpoint, fmt: str, out) -> Path:
     out = Path(out)
     ck = checkpoints.load(checkpoint, "student", "--checkpoint")
     where = f"--checkpoint {str(checkpoint)!r}"
-    world = WorldConfig(num_envs=1)
+    world = world_of(ck)
     model = StudentStep(student_net(ck, where), world)
     meta = json.dumps(metadata(ck, where, world))
     args = example_inputs(model.student)

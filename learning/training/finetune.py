@@ -47,6 +47,7 @@ SUPERVISIONS = ("auto", "latent", "action")
 @dataclass(frozen=True)
 class FinetuneConfig(presets.RunConfig):
     PRESETS = presets.FINETUNE
+    WORLD_FROM = "student"
     NESTED = {}
 
     student: str = ""  # a student checkpoint path

@@ -56,6 +56,7 @@ PAPER_MILESTONES = tuple(m / 4001 for m in (1800, 2000, 2400, 2800, 3100, 3800))
 @dataclass(frozen=True)
 class MarlConfig(presets.RunConfig):
     PRESETS = presets.MARL
+    WORLD_FROM = "pursuer"
     NESTED = {"actor": MarlActorConfig, "ppo": PPOConfig}
 
     pursuer: str = ""  # a teacher checkpoint (learning.training.teacher), trained vs random

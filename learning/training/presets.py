@@ -16,6 +16,7 @@ from evaders.registry import no_imports
 from learning.checkpoints import relocate
 from learning.world.env import WorldConfig
 from learning.world.sensing import SensingConfig, camera
+from learning.world.variants import KALMAN_FIELDS, WORLD_FIELDS, check_overrides
 
 PRESETS = ("smoke", "quick", "paper")
 
@@ -87,6 +88,7 @@ class PresetConfig:
 
     PRESETS: dict = {}
     NESTED: dict = {}
+    WORLD_FROM = ""  # the field whose checkpoint's world a run inherits (no overrides of its own)
 
     def check_run(self) -> None:
         """Build the nested configs and check the run fields every training config has."""
@@ -102,10 +104,13 @@ class PresetConfig:
         check_int(c, "eval_ics", self.eval_ics, 1)
         check_number(c, "max_minutes", self.max_minutes, 0.0, math.inf)
         check_device(c, self.device)
-        from learning.world.variants import KALMAN_FIELDS, WORLD_FIELDS, check_overrides
-
         check_overrides(f"{c}.world_overrides", self.world_overrides, WORLD_FIELDS)
         check_overrides(f"{c}.kalman_overrides", self.kalman_overrides, KALMAN_FIELDS)
+        if self.WORLD_FROM and (self.world_overrides or self.kalman_overrides):
+            raise ConfigError(
+                f"{c}: world_overrides and kalman_overrides are not its own: it runs in the "
+                f"world of its {self.WORLD_FROM}'s checkpoint"
+            )
 
     def to_dict(self) -> dict:
         return json.loads(json.dumps(dataclasses.asdict(self)))

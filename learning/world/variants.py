@@ -37,8 +37,14 @@ def spawn_prior_var(world: WorldConfig | None = None) -> tuple[float, float, flo
     return (r2 / 2, r2 / 2, (b1 - b0) ** 2 / 12)
 
 
+SPAWN_PRIOR = "spawn"  # an initial_var that stands for spawn_prior_var() of the variant's world
+
+
 @dataclass(frozen=True)
 class Variant:
+    """Overrides checked when made: a bad name or value fails here, before anything runs.
+    kalman["initial_var"] = SPAWN_PRIOR is resolved against the variant's own world."""
+
     name: str
     why: str
     world: Mapping = field(default_factory=dict)  # WorldConfig fields
@@ -47,15 +53,27 @@ class Variant:
     def __post_init__(self) -> None:
         check_overrides(f"variant {self.name!r} world", self.world, WORLD_FIELDS)
         check_overrides(f"variant {self.name!r} kalman", self.kalman, KALMAN_FIELDS)
-        object.__setattr__(self, "world", dict(self.world))
-        object.__setattr__(self, "kalman", dict(self.kalman))
+        world, kalman = dict(self.world), dict(self.kalman)
+        spawn_prior = kalman.get("initial_var") == SPAWN_PRIOR
+        try:
+            built = WorldConfig(**world)
+            if spawn_prior:
+                kalman["initial_var"] = spawn_prior_var(built)
+            KalmanConfig(**kalman)
+        except (TypeError, ValueError) as e:  # ConfigError is a ValueError
+            raise ConfigError(f"variant {self.name!r}: {e}") from None
+        object.__setattr__(self, "world", world)
+        object.__setattr__(self, "kalman", kalman)
+        object.__setattr__(self, "_spawn_prior", spawn_prior)
 
     def with_world(self, overrides: Mapping) -> Variant:
-        """The variant with more world overrides (--world), named after them."""
+        """The variant with more world overrides (--world), named after them; a spawn prior
+        follows the new world's spawn rule."""
         if not overrides:
             return self
         extra = ",".join(f"{k}={json.dumps(v)}" for k, v in sorted(overrides.items()))
-        return Variant(f"{self.name}+{extra}", self.why, {**self.world, **overrides}, self.kalman)
+        kalman = dict(self.kalman, initial_var=SPAWN_PRIOR) if self._spawn_prior else self.kalman
+        return Variant(f"{self.name}+{extra}", self.why, {**self.world, **overrides}, kalman)
 
 
 def check_overrides(owner: str, overrides: Mapping, allowed: Iterable[str]) -> None:
@@ -85,7 +103,7 @@ VARIANTS = {
             "blind",
             "the paper does not say the robot knows where the evader starts: the filter starts "
             "from the spawn distribution's mean and variances, so the pursuer must find it first",
-            kalman={"init_mean": "zero", "initial_var": spawn_prior_var()},
+            kalman={"init_mean": "zero", "initial_var": SPAWN_PRIOR},
         ),
     )
 }
