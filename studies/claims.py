@@ -45,7 +45,7 @@ from studies import (  # noqa: E402
     train_vs_test_matrix,
 )
 from studies.cli import finish, preset_of  # noqa: E402
-from studies.plan import Plan  # noqa: E402
+from studies.plan import Plan, student_label  # noqa: E402
 from studies.presets import PIPELINE  # noqa: E402
 from studies.stages import EVAL_FILE  # noqa: E402
 from studies.tables import Claim, fmt  # noqa: E402
@@ -96,6 +96,20 @@ def measure(records: dict, built: dict, seeds: list[int]) -> list[Claim]:
     ]
 
 
+#: how well trained a variant's agents must be for its claims to say something about the world
+#: rather than about undertraining: capture rate against the random evader
+QUALITY = {"lookahead teacher (vs random)": 0.99, "partial student of it (vs random)": 0.95}
+
+
+def quality(records: dict, built: dict) -> dict[str, float]:
+    """The capture rates QUALITY asks for, over the seeds and ICs of the distillation stages."""
+    per_seed, reference = built["distillation"]
+    ds = collect.gather(records, per_seed, [reference])
+    teacher, student = distillation.full_label("random"), student_label("random", "partial")
+    rate = lambda p: float(ds.captured.sel(pursuer=p, evader="random").mean())  # noqa: E731
+    return dict(zip(QUALITY, (rate(teacher), rate(student)), strict=True))
+
+
 def to_dataset(found: dict[str, list[Claim]]) -> xr.Dataset:
     """dims (claim, variant): the headline estimate, its interval and the verdict."""
     variants = list(found)
@@ -123,9 +137,28 @@ def to_dataset(found: dict[str, list[Claim]]) -> xr.Dataset:
     )
 
 
-def markdown(found: dict[str, list[Claim]], head: list[str]) -> str:
+def markdown(found: dict[str, list[Claim]], head: list[str], trained: dict | None = None) -> str:
     ds = to_dataset(found)
     variants = list(ds.variant.values)
+    if trained:
+        head = [
+            *head,
+            "",
+            "Training quality, capture rate against the random evader (the issue asks for "
+            + " and ".join(f"{k} >= {v:.0%}" for k, v in QUALITY.items())
+            + "):",
+            "",
+            "| variant | " + " | ".join(QUALITY) + " |",
+            "|---|" + "---|" * len(QUALITY),
+            *(
+                f"| {v} | "
+                + " | ".join(
+                    f"{q[k]:.3f}" + ("" if q[k] >= QUALITY[k] else " (below)") for k in QUALITY
+                )
+                + " |"
+                for v, q in trained.items()
+            ),
+        ]
     lines = [
         *head,
         "",
@@ -191,7 +224,7 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, default=Path("results/claims"))
     ap.add_argument("--cache", type=Path, default=Path("cache/studies"))
     args = ap.parse_args(argv)
-    found, timing = {}, {}
+    found, timing, trained = {}, {}, {}
     try:
         names = [v.strip() for v in args.variants.split(",") if v.strip()]
         if not names or len(set(names)) != len(names):
@@ -207,6 +240,7 @@ def main(argv=None) -> int:
             timing[name] = time.perf_counter() - t0
             sys.stderr.write(f"claims: {name}: {len(records)} stages in {timing[name]:.1f} s\n")
             found[name] = measure(records, built, preset["seeds"])
+            trained[name] = quality(records, built)
     except (ConfigError, pipeline.PipelineError) as e:
         sys.stderr.write(f"{PROG}: error: {e}\n")
         return 2
@@ -231,7 +265,7 @@ def main(argv=None) -> int:
         + ", ".join(f"{n} {t / 60:.1f} min" for n, t in timing.items())
         + ".",
     ]
-    return finish(out, PROG, argv, [markdown(found, head), ""], "claims.md")
+    return finish(out, PROG, argv, [markdown(found, head, trained), ""], "claims.md")
 
 
 if __name__ == "__main__":

@@ -48,6 +48,7 @@ def test_claims_smoke_in_three_variants(tmp_path, monkeypatch, capsys):
 
     md = (out / "claims.md").read_text()
     assert "| claim | headline measure | ideal | blind | legged |" in md
+    assert "| variant | lookahead teacher (vs random) | partial student of it (vs random) |" in md
     assert md.strip() == text.strip()
     assert (out / "claims.png").stat().st_size > 10_000
     assert (out / "command.txt").read_text().startswith("python -m studies.claims --preset smoke")
