@@ -2,7 +2,8 @@
 
 Each episode draws, per environment, how long a primitive is held (duration_s, quantised to
 whole steps); every time that runs out a new (v, w) primitive is drawn uniformly. The release's
-primitive set is the default, the paper's stays reachable with primitives="paper".
+primitive set is the default, the paper's stays reachable with primitives="paper"; the
+release's single hold for all environments and episodes with hold="shared".
 """
 
 from __future__ import annotations
@@ -21,11 +22,13 @@ from evaders.checks import ConfigError, check_choice, check_interval
 class RandomEvaderConfig:
     duration_s: tuple[float, float] = (1.0, 3.0)
     primitives: str = "release"  # "release": v in {0, v/3, v/2, v, v, v, v}; "paper": 5 x 5 grid
+    hold: str = "episode"  # "episode": drawn per env and episode; "shared": once for all (release)
 
     def __post_init__(self) -> None:
         d = check_interval("RandomEvaderConfig", "duration_s", self.duration_s, 1e-6, 1e6)
         object.__setattr__(self, "duration_s", d)
         check_choice("RandomEvaderConfig", "primitives", self.primitives, ("release", "paper"))
+        check_choice("RandomEvaderConfig", "hold", self.hold, ("episode", "shared"))
 
 
 def primitive_sets(kind: str, v: tuple[float, float], w: tuple[float, float]):
@@ -76,12 +79,20 @@ class RandomEvader(Evader):
         self.age = torch.zeros(n, dtype=torch.long, device=spec.device)  # steps since reset
         self.window = torch.zeros(self.width, 2, n, **kw)  # ([t, t + width), [v, w], env)
         self.tick = 0  # window column of the current step is tick % width
+        self.shared_hold = None
+        if self.config.hold == "shared":
+            draw = torch.randint(self.min_steps, self.max_steps + 1, (1,), device=spec.device,
+                                 generator=self.generator)  # fmt: skip
+            self.shared_hold = int(draw)
         self._pool = SamplePool(self._sample, max(64, n // 8))
         self._steps = torch.arange(self.width, device=spec.device, dtype=spec.dtype)
 
     def _sample(self, k: int):
         dev, g, s = self.spec.device, self.generator, self.n_segments
-        hold = torch.randint(self.min_steps, self.max_steps + 1, (k,), device=dev, generator=g)
+        if self.shared_hold is None:
+            hold = torch.randint(self.min_steps, self.max_steps + 1, (k,), device=dev, generator=g)
+        else:
+            hold = torch.full((k,), self.shared_hold, device=dev)
         iv = torch.randint(0, self.speeds.numel(), (s, k), device=dev, generator=g)
         iw = torch.randint(0, self.turns.numel(), (s, k), device=dev, generator=g)
         return 1.0 / hold.to(self.spec.dtype), self.speeds[iv], self.turns[iw]

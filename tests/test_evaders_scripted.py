@@ -53,6 +53,21 @@ def test_random_primitives_and_hold_durations():
     assert abs((v[:, 0] == 2.5).mean() - 4 / 7) < 0.08
 
 
+def test_random_shared_hold_is_one_for_all_envs_and_episodes():
+    """The release's convention: one hold drawn once, for every environment and episode."""
+    u, env = executed_commands("random", n=300, hold="shared")
+    v, w = u[..., 0].double().numpy(), u[..., 1].double().numpy()
+    h = env.evader.shared_hold
+    assert 5 <= h <= 15
+    for i in range(300):  # every change falls on a multiple of the one hold
+        change = np.flatnonzero(np.diff(v[i] * 10 + w[i]) != 0) + 1
+        assert np.all(change % h == 0), (i, change)
+    env.evader.reset(torch.arange(0, 300, 2))  # new episodes keep it
+    torch.testing.assert_close(env.evader.inv_hold, torch.full((300,), 1.0 / h))
+    per_episode = executed_commands("random", n=300)[1].evader
+    assert per_episode.shared_hold is None and per_episode.inv_hold.unique().numel() > 5
+
+
 def test_random_paper_primitives():
     u, _ = executed_commands("random", n=200, primitives="paper")
     assert set(np.unique(u[..., 0].numpy())) <= {0.0, 1.25, 2.5}
