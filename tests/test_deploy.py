@@ -224,3 +224,25 @@ def test_training_forgets_where_the_pursuer_does(reset_ck):
         torch.testing.assert_close(starts, clock % 7 == 0)
         resets += int(starts.sum())
     assert resets > 64 * 29 / 7 * 0.8  # every environment forgot about every 7 steps
+
+
+def test_a_bearing_student_reads_the_bearing_everywhere(tmp_path):
+    """The release feeds its policies the bearing atan2(py, px) for the relative angle: a
+    student built so reads it in training, in the batched pursuer and on the robot alike."""
+    from learning.world.features import rel_features
+
+    rel = torch.randn(500, 3) * 3
+    b = torch.atan2(rel[:, 1], rel[:, 0])
+    f = rel_features(rel, "bearing")
+    torch.testing.assert_close(f[:, 2:], torch.stack((b.sin(), b.cos()), -1), atol=1e-6, rtol=0)
+    torch.testing.assert_close(f[:, :2], rel_features(rel)[:, :2])
+
+    torch.set_num_threads(1)
+    t = train_teacher(TeacherConfig.from_preset("smoke", iterations=2), tmp_path / "t",
+                      progress=False)  # fmt: skip
+    cfg = StudentConfig.from_preset("smoke", teacher=str(t["checkpoint"]), iterations=2,
+                                    net={"angle": "bearing"})  # fmt: skip
+    ck = train_student(cfg, tmp_path / "s", progress=False)["checkpoint"]
+    assert agents.make("student", checkpoint=ck).student.config.angle == "bearing"
+    batched, single, _, running, _ = play(ck, closed_loop=False)
+    np.testing.assert_allclose(single[running], batched[running], rtol=0, atol=2e-5)

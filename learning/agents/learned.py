@@ -37,7 +37,7 @@ class TeacherPursuer(Pursuer):
         self.latent = None
 
     def observation(self, config):
-        return TeacherObs(self.policy.arch, config.horizon_s)
+        return TeacherObs(self.policy.arch, config.horizon_s, self.policy.config.angle)
 
     def bind(self, config) -> None:
         super().bind(config)
@@ -86,7 +86,7 @@ class DirectPPOPursuer(TeacherPursuer):
         self.sensing = sensing
 
     def observation(self, config):
-        return PartialObs(self.policy.arch)
+        return PartialObs(self.policy.arch, self.policy.config.angle)
 
     def act(self, obs) -> Tensor:
         self.state(obs)  # a clear error when the world has no sensing
@@ -127,7 +127,8 @@ class StudentPursuer(Pursuer):
     def act(self, obs) -> Tensor:
         if self.source == "estimate":
             self.state(obs)  # a clear error when the world has no sensing
-        inp = torch.cat((student_obs(self.student.mode, obs), self.prev), -1)
+        x = student_obs(self.student.mode, obs, self.student.config.angle)
+        inp = torch.cat((x, self.prev), -1)
         fresh = None if not self.memory_reset else obs.step % self.memory_reset == 0
         _, a, self.hidden = self.student.step(inp, self.hidden, fresh)
         self.prev = a.clamp(-1.0, 1.0)

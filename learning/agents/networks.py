@@ -20,7 +20,7 @@ import torch
 from torch import Tensor, nn
 
 from evaders.checks import ConfigError, check_choice, check_int, check_number
-from learning.world.features import REL_DIM, VAR_DIM
+from learning.world.features import ANGLES, REL_DIM, VAR_DIM
 
 ARCHS = ("lookahead", "reactive", "lookback")
 ACTION_DIM = 2
@@ -44,9 +44,11 @@ class NetConfig:
     lstm_hidden: int = 128
     init_std: float = 0.5
     obs_norm: bool = True
+    angle: str = "heading"  # the relative angle it reads (learning.world.features.ANGLES)
 
     def __post_init__(self) -> None:
         c = "NetConfig"
+        check_choice(c, "angle", self.angle, ANGLES)
         for f in ("actor_hidden", "critic_hidden", "encoder_hidden"):
             object.__setattr__(self, f, _check_sizes(c, f, getattr(self, f)))
         check_int(c, "latent_dim", self.latent_dim, 1)
@@ -208,9 +210,11 @@ class StudentNetConfig:
     policy_hidden: tuple[int, ...] = (128, 128)
     latent_dim: int = 8
     obs_norm: bool = True
+    angle: str = "heading"  # the relative angle it reads (learning.world.features.ANGLES)
 
     def __post_init__(self) -> None:
         c = "StudentNetConfig"
+        check_choice(c, "angle", self.angle, ANGLES)
         check_int(c, "lstm_hidden", self.lstm_hidden, 1)
         for f in ("latent_hidden", "policy_hidden"):
             object.__setattr__(self, f, _check_sizes(c, f, getattr(self, f)))

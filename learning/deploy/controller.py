@@ -41,7 +41,8 @@ class StudentStep(nn.Module):
 
     def forward(self, estimate: Tensor, var: Tensor, detected: Tensor, prev_action: Tensor,
                 h: Tensor, c: Tensor):  # fmt: skip
-        x = torch.cat((rel_features(estimate), var_features(var), detected, prev_action), -1)
+        x = rel_features(estimate, self.student.config.angle)
+        x = torch.cat((x, var_features(var), detected, prev_action), -1)
         _, a, (h, c) = self.student.step(x, (h, c))
         a = a.clamp(-1.0, 1.0)
         return self.u_centre + self.u_half * a, a, h, c

@@ -85,7 +85,7 @@ def train(cfg: DirectPPOConfig, out: str | Path, **run) -> dict:
     def evaluate(policy):
         return loop.greedy_eval(DirectPPOPursuer(policy, cfg.sensing()), cfg, policy, cfg.eval_ics)
 
-    build = PartialObs(policy.arch)
+    build = PartialObs(policy.arch, policy.config.angle)
     algo = PPORun(cfg, policy, build, kind="direct-ppo", evaluate=evaluate, sensing=cfg.sensing())
     return loop.run(algo, out, **run)
 

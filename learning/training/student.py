@@ -202,7 +202,7 @@ class DaggerRollout:
         inputs, start_flags, a_teacher, z_teacher = [], [], [], []
         self.stats.begin()
         for _ in range(steps):
-            inp = torch.cat((student_obs(mode, obs), prev), -1)
+            inp = torch.cat((student_obs(mode, obs, student.config.angle), prev), -1)
             if self.update_norm:
                 student.norm.update(inp)
             _, a_s, hidden = student.step(inp, hidden, starts)

@@ -192,7 +192,7 @@ def train(
             return probe(policy)
         return loop.greedy_eval(TeacherPursuer(policy), cfg, policy, cfg.eval_ics)
 
-    build = TeacherObs(cfg.arch, cfg.world(0).horizon_s)
+    build = TeacherObs(cfg.arch, cfg.world(0).horizon_s, cfg.net.angle)
     algo = PPORun(cfg, policy, build, kind="teacher", evaluate=evaluate)
     return loop.run(algo, out, **run)
 
