@@ -164,9 +164,9 @@ def _world(future: bool, config: dict) -> WorldConfig:
 
 def _sensing(config: dict):
     """The SPEC camera and filter, with the variant's filter overrides (config["kalman"])."""
-    from learning.world.sensing import KalmanConfig, SensingConfig
+    from learning.world.sensing import DetectorConfig, camera
 
-    return SensingConfig(kalman=KalmanConfig(**config.get("kalman", {})))
+    return camera(DetectorConfig().fov, **config.get("kalman", {}))
 
 
 def _nanmean(a) -> float:
