@@ -85,10 +85,38 @@ def _world(num_envs: int, seed: int, privileged: bool, world: dict | None,
     return WorldConfig(num_envs=num_envs, seed=seed, auto_reset=auto_reset, **kw)
 
 
+# Taylor coefficients of sin(r)/r and cos(r) in r^2 on |r| <= pi/4, highest first, in
+# float64: truncation below 3e-14, far under float32's round-off, so the kernel's trig equals
+# np.sin / np.cos to float32
+_SIN = tuple(float((-1) ** i / math.factorial(2 * i + 1)) for i in range(6, -1, -1))
+_COS = tuple(float((-1) ** i / math.factorial(2 * i)) for i in range(7, -1, -1))
+
+
 @numba.njit(cache=True, fastmath=True, inline="always")
-def _features(out, k, c, s, ce, se, dx, dy, step, inv_scale, dt_t):  # pragma: no cover
+def _poly(coefs, x):  # pragma: no cover
+    p = 0.0
+    for a in coefs:
+        p = p * x + a
+    return p
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _sincos(x):  # pragma: no cover
+    """sin(x), cos(x) of an angle, by quadrant reduction and polynomials in float64:
+    straight-line code the compiler vectorizes, where a call to libm would not."""
+    k = np.floor(x * (2.0 / np.pi) + 0.5)
+    r = x - k * (np.pi / 2.0)
+    r2 = r * r
+    s, c = r * _poly(_SIN, r2), _poly(_COS, r2)
+    q = np.int64(k) & 3
+    sn, cs = (c, s) if q & 1 else (s, c)
+    return (-sn if q & 2 else sn), (-cs if (q + 1) & 2 else cs)
+
+
+@numba.njit(cache=True, fastmath=True, inline="always")
+def _features(out, k, dx, dy, s, c, se, ce, step, inv_scale, dt_t):  # pragma: no cover
     """out[k] = the true-state features ((px, py)/5, sin, cos of the relative heading, time to
-    go / T) from the offset (dx, dy) and the cos, sin of the pursuer's and evader's headings."""
+    go / T) from the offset (dx, dy) and the sin, cos of the pursuer's and evader's headings."""
     out[k, 0] = (c * dx + s * dy) * inv_scale
     out[k, 1] = (c * dy - s * dx) * inv_scale
     out[k, 2] = se * c - ce * s  # sin, cos of theta_e - theta_p need no wrap of the angle
@@ -97,32 +125,29 @@ def _features(out, k, c, s, ce, se, dx, dy, step, inv_scale, dt_t):  # pragma: n
 
 
 @numba.njit(cache=True, fastmath=True)
-def _observe(pose, cos_th, sin_th, steps, flags, rows, pre_pose, pre_steps, inv_scale, dt_t):
+def _observe(pose, steps, flags, rows, pre_pose, pre_steps, inv_scale, dt_t):
     """One step's outputs from the world's buffers: every environment's observation (from its
-    poses and the cos, sin of its two headings, (2, n)), reward and flags, and the final
-    observation of the rows that finished, from their poses and steps saved just before the
-    world reset them."""
+    poses (3, 2, n)), reward and flags, and the final observation of the rows that finished,
+    from their poses and steps saved just before the world reset them. The trig runs in its own
+    loops over contiguous angles, which vectorize; fused into the features' loop it did not."""
     reward, captured, truncated, done = flags
     n = steps.size
+    trig = np.empty((4, n), np.float32)
+    for a in range(2):
+        for j in range(n):
+            trig[2 * a, j], trig[2 * a + 1, j] = _sincos(np.float64(pose[2, a, j]))
     obs = np.empty((n, 5), np.float32)
-    r = np.empty(n, np.float32)
-    term = np.empty(n, np.bool_)
-    trunc = np.empty(n, np.bool_)
     for j in range(n):
         dx, dy = pose[0, 1, j] - pose[0, 0, j], pose[1, 1, j] - pose[1, 0, j]
-        c, s, ce, se = cos_th[0, j], sin_th[0, j], cos_th[1, j], sin_th[1, j]
-        _features(obs, j, c, s, ce, se, dx, dy, steps[j], inv_scale, dt_t)
-    for j in range(n):
-        r[j] = reward[j]
-        term[j] = captured[j]
-        trunc[j] = truncated[j] & ~captured[j]
+        s, c, se, ce = trig[0, j], trig[1, j], trig[2, j], trig[3, j]
+        _features(obs, j, dx, dy, s, c, se, ce, steps[j], inv_scale, dt_t)
     final = np.empty((rows.size, 5), np.float32)
     for k in range(rows.size):
         dx, dy = pre_pose[0, 1, k] - pre_pose[0, 0, k], pre_pose[1, 1, k] - pre_pose[1, 0, k]
-        tp, te = pre_pose[2, 0, k], pre_pose[2, 1, k]
-        c, s, ce, se = math.cos(tp), math.sin(tp), math.cos(te), math.sin(te)
-        _features(final, k, c, s, ce, se, dx, dy, pre_steps[k], inv_scale, dt_t)
-    return obs, r, term, trunc, final, done.copy()
+        s, c = _sincos(np.float64(pre_pose[2, 0, k]))
+        se, ce = _sincos(np.float64(pre_pose[2, 1, k]))
+        _features(final, k, dx, dy, s, c, se, ce, pre_steps[k], inv_scale, dt_t)
+    return obs, reward.copy(), captured.copy(), truncated & ~captured, final, done.copy()
 
 
 class _TrueStateWriter:
@@ -138,7 +163,6 @@ class _TrueStateWriter:
         self.env = env
         self.pose, self.steps = env.pose.numpy(), env.step_count.numpy()  # views
         self.flags = tuple(t.numpy() for t in (env.reward, env.captured, env.truncated, env.done))
-        self.cos, self.sin = np.empty_like(self.pose[2]), np.empty_like(self.pose[2])
         self.consts = (1.0 / POS_SCALE, env.config.dt / env.config.horizon_s)
         self.none = (np.empty(0, np.int64), self.pose[:, :, :0], self.steps[:0])
         self.final = self.none
@@ -154,10 +178,8 @@ class _TrueStateWriter:
         # torch.inference_mode()'s own guard, without its Python wrapper (~5 us a step here)
         with torch._C._InferenceMode(True):
             self.env.advance(torch.from_numpy(action), relative=False)
-        np.cos(self.pose[2], out=self.cos)
-        np.sin(self.pose[2], out=self.sin)
         obs, r, term, trunc, final, mask = _observe(
-            self.pose, self.cos, self.sin, self.steps, self.flags, *self.final, *self.consts
+            self.pose, self.steps, self.flags, *self.final, *self.consts
         )
         rows = self.final[0]
         return obs, r, term, trunc, ((rows, final, mask) if rows.size else None)

@@ -32,6 +32,15 @@ def test_the_single_env_passes_gymnasiums_checker(kw, dim):
     np.testing.assert_array_equal(obs, again)
 
 
+def test_the_kernels_sincos_is_libms_over_several_turns():
+    """The fast path's polynomial trig, on every quadrant boundary and across +-3 turns."""
+    import numba
+
+    x = np.concatenate([np.linspace(-6 * np.pi, 6 * np.pi, 20001), np.pi / 4 * np.arange(-9, 10)])
+    both = numba.njit(lambda a: [lg._sincos(v) for v in a])(x)
+    np.testing.assert_allclose(np.array(both), np.stack([np.sin(x), np.cos(x)], 1), atol=1e-13)
+
+
 @pytest.mark.parametrize("n", [1, 128])
 def test_the_vector_env_is_the_world_with_same_step_autoreset(n):
     """The fast path (numba over the world's buffers, the world's own resets) against the
