@@ -59,7 +59,7 @@ def plan_variant(preset: dict, name: str) -> tuple[list, dict]:
     """(the stages, what each study needs of them) of every claim in one variant; preset: a
     pipeline preset (studies.cli.preset_of) with its name as "size"."""
     v = variant(name)
-    p = dict(preset, variant={"name": v.name, "world": v.world, "kalman": v.kalman})
+    p = dict(preset, variant=v.data())
     plan = Plan(p)
     built = {
         "matrix": train_vs_test_matrix.build(plan),
@@ -68,7 +68,7 @@ def plan_variant(preset: dict, name: str) -> tuple[list, dict]:
         "direct_ppo": direct_ppo.build(plan),
     }
     sizes = argparse.Namespace(**latent_ablation.SIZES[preset["size"]])
-    abl, runs, ev = latent_ablation.stages(sizes, preset["seeds"], v.world)
+    abl, runs, ev = latent_ablation.stages(sizes, preset["seeds"], v.data())
     built["latent"] = (runs, ev, sizes.capture_level)
     return plan.all() + abl, built
 

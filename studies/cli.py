@@ -11,7 +11,8 @@ from pathlib import Path
 
 from evaders.checks import ConfigError
 from learning.cli import OneLineParser
-from learning.world.variants import VARIANTS, variant, world_overrides
+from learning.world.overrides import world_overrides
+from learning.world.variants import VARIANTS, variant
 from studies import pipeline
 from studies.plan import Plan
 from studies.presets import PIPELINE, pipeline_preset
@@ -52,13 +53,13 @@ def add_variant_arguments(ap, out: str) -> None:
 
 
 def resolve_variant(args) -> dict:
-    """The variant of --variant and --world as plain data ({name, world, kalman}); sets
-    args.out to its default where --out was not given."""
+    """The variant of --variant and --world as plain data (Variant.data()); sets args.out to
+    its default where --out was not given."""
     v = variant(args.variant, world_overrides(args.world))
     if args.out is None:
         d = args.default_out
         args.out = d if v.name == "ideal" else d.with_name(f"{d.name}-{_slug(v.name)}")
-    return {"name": v.name, "world": v.world, "kalman": v.kalman}
+    return v.data()
 
 
 def resolve_preset(args) -> dict:

@@ -38,6 +38,7 @@ from learning.eval.replay import draw_snapshot, episode  # noqa: E402
 from learning.training import curves  # noqa: E402
 from learning.training.student import StudentConfig  # noqa: E402
 from learning.training.teacher import TeacherConfig  # noqa: E402
+from learning.world.variants import run_values  # noqa: E402
 from studies import pipeline  # noqa: E402
 from studies.cli import add_variant_arguments, resolve_variant, write_command  # noqa: E402
 from studies.pipeline import Stage  # noqa: E402
@@ -77,23 +78,25 @@ ARCHS = ("reactive", "lookback", "lookahead")
 S = "studies.stages:"
 
 
-def stages(args, seeds: list[int], world: dict) -> tuple[list[Stage], dict, str]:
+def stages(args, seeds: list[int], variant: dict | None) -> tuple[list[Stage], dict, str]:
     """The ablation on the studies' pipeline: a PPO teacher per architecture and seed, a
     full-mode student of each lookahead teacher, and one evaluation of all of them, in a
-    variant's world (its overrides; every run is on true state, so its filter plays no
-    part). Returns (stages, {(label, seed): training stage}, the evaluation stage)."""
+    variant (Variant.data(): its world and its run overrides; every run is on true state
+    against Dubins, so its filter and its evader parameters play no part). Returns (stages,
+    {(label, seed): training stage}, the evaluation stage)."""
+    world = (variant or {}).get("world", {})
     common = dict(
         evader=EVADER,
         iterations=args.iterations,
         num_envs=args.num_envs,
         eval_every=args.eval_every,
         eval_ics=args.probe_ics,
-        **({"world_overrides": world} if world else {}),
     )
     out, runs, specs, needs = [], {}, [], {}
     for seed in seeds:
         for arch in ARCHS:
             values = TeacherConfig.preset_values(args.preset, arch=arch, seed=seed, **common)
+            values = run_values(values, "teacher", variant)
             name = f"teacher/{EVADER}-{arch}/s{seed}"
             out.append(Stage(name, S + "teacher", {"values": values}))
             label = arch if arch != "lookahead" else "lookahead-teacher"
@@ -108,8 +111,8 @@ def stages(args, seeds: list[int], world: dict) -> tuple[list[Stage], dict, str]
             checkpoint_every=max(1, args.student_iterations // 3),
             eval_every=max(1, args.student_iterations // 10),
             eval_ics=args.probe_ics,
-            **({"world_overrides": world} if world else {}),
         )
+        values = run_values(values, "student", variant)
         name = f"student/full-{EVADER}-lookahead/s{seed}"
         teacher = runs["lookahead-teacher", seed]
         out.append(Stage(name, S + "student", {"values": values}, {"teacher": teacher}))
@@ -242,13 +245,13 @@ def main(argv=None) -> int:
     ap.add_argument("--cache", type=Path, default=Path("cache/studies"))
     args = ap.parse_args(argv)
     try:
-        world = resolve_variant(args)["world"]  # every run is on true state: no filter
+        variant = resolve_variant(args)
         seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
         if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
             raise ConfigError(f"--seeds {args.seeds!r} must list distinct seeds >= 0")
         if args.jobs < 1:
             raise ConfigError(f"--jobs {args.jobs} must be >= 1")
-        plan, runs, eval_stage = stages(args, seeds, world)
+        plan, runs, eval_stage = stages(args, seeds, variant)
         for stage in plan:  # every config is checked before anything trains
             if stage.run.endswith(":teacher"):
                 TeacherConfig(**stage.config["values"])

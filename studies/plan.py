@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from learning.training.student import StudentConfig
 from learning.training.teacher import TeacherConfig
+from learning.world.variants import run_values
 from studies.pipeline import Stage
 
 TRAIN_EVADERS = ("random", "marl", "game")
@@ -31,15 +32,18 @@ def teacher_label(evader: str) -> str:
 
 
 class Plan:
-    """preset["variant"] (learning.world.variants, as a dict; none: ideal) reaches every stage:
-    its world overrides every stage's config, its filter overrides those of the stages that
-    sense, and only where they are not empty, so the ideal world's keys are those of before
-    variants and two variants that differ only in sensing share every stage that does not."""
+    """preset["variant"] (learning.world.variants' Variant.data(); none: ideal) reaches every
+    stage: its world overrides every stage's config, its filter those of the stages that sense,
+    its run overrides the training configs of their kind and its evader parameters the stages
+    that meet those evaders, each only where it is not empty, so the ideal world's keys are
+    those of before variants and two variants that differ only in sensing share every stage
+    that does not."""
 
     def __init__(self, preset: dict):
         self.p = preset
-        v = preset.get("variant") or {}
+        self.variant = v = preset.get("variant") or {}
         self.world, self.kalman = dict(v.get("world", {})), dict(v.get("kalman", {}))
+        self.evader_params = dict(v.get("evaders", {}))
         lags = self.world.get("lag_tau", 0) > 0
         self.game = {**preset["game"], **preset.get("lag_game", {})} if lags else preset["game"]
         self.stages: dict[str, Stage] = {}
@@ -58,26 +62,29 @@ class Plan:
         kalman = {"kalman": self.kalman} if sensing and self.kalman else {}
         return {"game": self.game, **self._world_part(), **kalman}
 
-    def _run_values(self, values: dict, sensing: bool = False) -> dict:
-        """A training config's values with the variant's overrides (learning RunConfig)."""
-        if self.world:
-            values["world_overrides"] = dict(self.world)
-        if sensing and self.kalman:
-            values["kalman_overrides"] = dict(self.kalman)
-        return values
+    def _evaders(self, names) -> dict:
+        """The variant's parameters of these evaders, for a stage config (stages read them)."""
+        params = {e: self.evader_params[e] for e in names if e in self.evader_params}
+        return {"evader_params": params} if params else {}
 
     def teacher(self, evader: str, seed: int) -> str | None:
         """The stage of the PPO teacher trained against `evader` (None for the game teacher)."""
         if evader == "game":
             return None
         name, over = self.p["teacher"]
-        values = self._run_values(TeacherConfig.preset_values(name, **{**over, "evader": evader}))
+        values = TeacherConfig.preset_values(name, **{**over, "evader": evader})
+        values = run_values(values, "teacher", self.variant)
         values["seed"] = seed
         needs = {"tube": "tube"}
         if evader == "marl":
             needs["marl"] = self.marl()
         return self._add(
-            Stage(f"teacher/{evader}/s{seed}", S + "teacher", {"values": values}, needs)
+            Stage(
+                f"teacher/{evader}/s{seed}",
+                S + "teacher",
+                {"values": values, **self._evaders([evader])},
+                needs,
+            )
         )
 
     def marl(self) -> str:
@@ -90,7 +97,8 @@ class Plan:
 
     def student(self, evader: str, mode: str, seed: int) -> str:
         name, over = self.p["student"]
-        values = self._run_values(StudentConfig.preset_values(name, **over), mode == "partial")
+        values = StudentConfig.preset_values(name, **over)
+        values = run_values(values, "student", self.variant, sensing=mode == "partial")
         values.update(mode=mode, seed=seed, evader=evader)
         needs = {"tube": "tube"}
         t = self.teacher(evader, seed)
@@ -102,7 +110,7 @@ class Plan:
             Stage(
                 f"student/{student_label(evader, mode)}/s{seed}",
                 S + "student",
-                {"values": values, **self._common(mode == "partial")},
+                {"values": values, **self._common(mode == "partial"), **self._evaders([evader])},
                 needs,
             )
         )
@@ -112,6 +120,7 @@ class Plan:
         if "marl" in evaders:
             needs["marl"] = self.marl()
         cfg = {"pursuers": pursuers, "evaders": list(evaders), "ics": self.p["ics"]}
+        cfg.update(self._evaders(evaders))
         # registry pursuers may read the stage's camera (pure-pursuit-kf); learned ones bring
         # the camera they were trained with
         senses = any(p["kind"] == "registry" for p in pursuers)
@@ -138,6 +147,7 @@ class Plan:
     def oracles(self, evaders=TEST_EVADERS) -> str:
         planned = [e for e in evaders if e in ("random", "dubins")]  # the non-reactive ones
         cfg = {"evaders": planned, "ics": self.p["ics"], **self._common()}  # true state
+        cfg.update(self._evaders(planned))
         return self._add(Stage("oracles", S + "oracles", cfg, {"tube": "tube"}))
 
     def finetune(self, evader: str, seed: int, new_evader: str = "dubins") -> str:
@@ -154,7 +164,7 @@ class Plan:
             Stage(
                 f"finetune/{evader}-to-{new_evader}/s{seed}",
                 S + "finetune",
-                {"values": values, **self._common(True)},
+                {"values": values, **self._common(True), **self._evaders([new_evader])},
                 needs,
             )
         )
@@ -163,7 +173,8 @@ class Plan:
         from learning.training.direct_ppo import DirectPPOConfig
 
         name, over = self.p["direct_ppo"]
-        values = self._run_values(DirectPPOConfig.preset_values(name, **over), sensing=True)
+        values = DirectPPOConfig.preset_values(name, **over)
+        values = run_values(values, "direct_ppo", self.variant, sensing=True)
         values.update(seed=seed, evader=evader)
         needs = {"tube": "tube"}
         if evader == "marl":
@@ -172,7 +183,7 @@ class Plan:
             Stage(
                 f"direct_ppo/{evader}/s{seed}",
                 S + "direct_ppo",
-                {"values": values, **self._common(True)},
+                {"values": values, **self._common(True), **self._evaders([evader])},
                 needs,
             )
         )

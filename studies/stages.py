@@ -35,12 +35,14 @@ VERSIONS = {
 
 
 def _evader_params(evader: str, config: dict, inputs: dict) -> dict:
-    """Parameters of a registry evader: the game's solve parameters, or the MARL checkpoint."""
+    """Parameters of a registry evader: the game's solve parameters, or the MARL checkpoint,
+    and the variant's (config["evader_params"], studies.plan)."""
+    own = dict(config.get("evader_params", {}).get(evader, {}))
     if evader == "marl":
-        return {"checkpoint": str(inputs["marl"] / MARL_EVADER)}
+        return {**own, "checkpoint": str(inputs["marl"] / MARL_EVADER)}
     if evader == "game":
-        return dict(config.get("game", {}), progress=False)
-    return {}
+        return {**dict(config.get("game", {}), progress=False), **own}
+    return own
 
 
 def tube(config: dict, out: Path, inputs: dict) -> dict:
@@ -134,6 +136,7 @@ def oracles(config: dict, out: Path, inputs: dict) -> dict:
     from learning.eval.evaluate import write_netcdf
 
     params = {"game": dict(config.get("game", {}), progress=False)}
+    params.update({e: _evader_params(e, config, inputs) for e in config["evaders"]})
     ds = run_eval(
         ["pure-pursuit"],
         config["evaders"],

@@ -11,7 +11,15 @@ from evaders.checks import ConfigError
 from learning.training.student import StudentConfig
 from learning.training.teacher import TeacherConfig
 from learning.world.env import WorldConfig, spawn
-from learning.world.variants import VARIANTS, spawn_prior_var, variant, world_overrides
+from learning.world.overrides import world_overrides
+from learning.world.variants import (
+    VARIANTS,
+    Variant,
+    combined,
+    run_values,
+    spawn_prior_var,
+    variant,
+)
 from studies import adaptation, direct_ppo, distillation, pipeline, train_vs_test_matrix
 from studies.plan import Plan
 from studies.presets import pipeline_preset
@@ -23,7 +31,7 @@ def plan_keys(name: str = "ideal", world: dict | None = None, with_variant: bool
     p["seeds"] = [0]
     if with_variant:
         v = variant(name, world)
-        p["variant"] = {"name": v.name, "world": v.world, "kalman": v.kalman}
+        p["variant"] = v.data()
     plan = Plan(p)
     for study in (train_vs_test_matrix, distillation, adaptation, direct_ppo):
         study.build(plan)
@@ -148,7 +156,14 @@ def test_the_cli_names_the_variant_and_its_folder(tmp_path, capsys):
     assert v["world"] == {"lag_tau": VARIANTS["legged"].world["lag_tau"], "capture_radius": 1.0}
     assert str(a.out).startswith("results/x-legged_capture_radius=1.0")
     a = ap.parse_args([])
-    assert resolve_variant(a) == {"name": "ideal", "world": {}, "kalman": {}}
+    assert resolve_variant(a) == VARIANTS["ideal"].data()
+    assert resolve_variant(a) == {
+        "name": "ideal",
+        "world": {},
+        "kalman": {},
+        "runs": {},
+        "evaders": {},
+    }
     assert str(a.out) == "results/x"
 
 
@@ -164,3 +179,74 @@ def test_bad_world_values_fail_before_anything_runs(tmp_path, capsys):
         spawn_prior_var(WorldConfig(spawn_radius=(2.0, 10.0)))
     )
     assert VARIANTS["blind"].kalman["initial_var"] == pytest.approx(spawn_prior_var())
+
+
+def test_release_reaches_the_runs_and_the_evaders_it_changes():
+    """Its run overrides reach every training config of their kind (nested fields merged, not
+    replaced), and its random-evader hold every stage that meets the random evader, only
+    those."""
+    _, plan = plan_keys("release")
+    stages = {s.name: s for s in plan.all()}
+    t = TeacherConfig(**stages["teacher/random/s0"].config["values"])
+    assert t.net.angle == "bearing" and t.world(0).capture_radius == pytest.approx(0.8**0.5)
+    ideal_net = TeacherConfig.preset_values("smoke")["net"]
+    assert t.net.actor_hidden == tuple(ideal_net["actor_hidden"])  # merged, not replaced
+    s = StudentConfig(**stages["student/partial-game/s0"].config["values"])
+    assert s.memory_reset == 10 and s.net.angle == "bearing"
+    assert s.sensing().kalman.initial_var == (1.0, 1.0, 0.1)
+    for name, stage in stages.items():
+        evaders = stage.config.get("evaders") or [stage.config.get("values", {}).get("evader")]
+        meets_random = "random" in evaders
+        got = stage.config.get("evader_params", {})
+        assert got == ({"random": {"hold": "shared"}} if meets_random else {}), name
+    assert "evader_params" in stages["oracles"].config  # the clairvoyant bound's random paths
+    assert "evader_params" not in stages["finetune/random-to-dubins/s0"].config
+
+
+def test_the_stages_build_the_variants_evaders():
+    from studies.stages import _evader_params
+
+    cfg = {"game": {"grid": [5, 5, 5]}, "evader_params": {"random": {"hold": "shared"}}}
+    assert _evader_params("random", cfg, {}) == {"hold": "shared"}
+    assert _evader_params("dubins", cfg, {}) == {}
+    assert _evader_params("game", cfg, {}) == {"grid": [5, 5, 5], "progress": False}
+
+
+def test_paper_is_legged_release_and_blind_together():
+    paper, parts = VARIANTS["paper"], [VARIANTS[n] for n in ("legged", "release", "blind")]
+    assert paper.world == {**parts[0].world, **parts[1].world}
+    assert paper.kalman == parts[2].kalman  # blind's prior over release's P0
+    assert paper.runs == parts[1].runs and paper.evaders == parts[1].evaders
+    # a later part's nested fields merge into an earlier's
+    a = Variant("a", "", runs={"student": {"net": {"angle": "bearing"}, "memory_reset": 5}})
+    b = Variant("b", "", runs={"student": {"net": {"lstm_hidden": 16}}})
+    both = combined("ab", "", a, b).runs["student"]
+    assert both == {"net": {"angle": "bearing", "lstm_hidden": 16}, "memory_reset": 5}
+    values = run_values(
+        StudentConfig.preset_values("smoke"), "student", combined("ab", "", a, b).data()
+    )
+    assert values["net"]["angle"] == "bearing" and values["net"]["lstm_hidden"] == 16
+    assert values["memory_reset"] == 5 and "world_overrides" not in values
+    # with --world, the spawn prior follows the new spawn rule, the rest stays
+    wide = variant("paper", {"spawn_radius": [2.0, 10.0]})
+    assert wide.kalman["initial_var"] == pytest.approx(
+        spawn_prior_var(WorldConfig(spawn_radius=(2.0, 10.0)))
+    )
+    assert wide.runs == paper.runs and wide.world["lag_tau"] == paper.world["lag_tau"]
+
+
+def test_bad_run_or_evader_overrides_are_clear_errors():
+    with pytest.raises(ConfigError, match="runs: critic not among teacher"):
+        Variant("x", "", runs={"critic": {}})
+    with pytest.raises(ConfigError, match="memory_rest"):
+        Variant("x", "", runs={"student": {"memory_rest": 10}})
+    with pytest.raises(ConfigError, match="memory_reset"):
+        Variant("x", "", runs={"student": {"memory_reset": -1}})
+    with pytest.raises(ConfigError, match="angle"):
+        Variant("x", "", runs={"teacher": {"net": {"angle": "compass"}}})
+    with pytest.raises(ConfigError, match="world_overrides"):
+        Variant("x", "", runs={"teacher": {"world_overrides": {"lag_tau": 0.3}}})
+    with pytest.raises(ConfigError, match="'moon' is not a registered evader"):
+        Variant("x", "", evaders={"moon": {}})
+    with pytest.raises(ConfigError, match="hold"):
+        Variant("x", "", evaders={"random": {"hold": "forever"}})

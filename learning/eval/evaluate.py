@@ -30,8 +30,8 @@ from learning.cli import OneLineParser
 from learning.eval.clairvoyant import ClairvoyantSolver
 from learning.world.env import WorldConfig
 from learning.world.episodes import initial_conditions, run_episodes, sensing_for
+from learning.world.overrides import world_overrides
 from learning.world.sensing import SensingConfig
-from learning.world.variants import world_overrides
 
 Spec = str | tuple[str, Callable[[], object]]
 DEFAULT_SENSING = SensingConfig()  # the SPEC camera and filter

@@ -15,8 +15,8 @@ from evaders.checks import ConfigError, check_int, check_number
 from evaders.registry import no_imports
 from learning.checkpoints import relocate
 from learning.world.env import WorldConfig
+from learning.world.overrides import KALMAN_FIELDS, WORLD_FIELDS, check_overrides
 from learning.world.sensing import SensingConfig, camera
-from learning.world.variants import KALMAN_FIELDS, WORLD_FIELDS, check_overrides
 
 PRESETS = ("smoke", "quick", "paper")
 

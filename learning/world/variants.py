@@ -1,8 +1,10 @@
-"""Named world variants (SPEC "World variants"): each a set of overrides of the world and of the
-pursuer's filter, naming one assumption that a conclusion of the paper may rest on.
+"""Named world variants (SPEC "World variants"): each a set of overrides naming one assumption
+that a conclusion of the paper may rest on: of the world, of the pursuer's filter, of the
+training runs (per kind: teacher, student, direct_ppo) and of the registry evaders' parameters.
 
-    v = variant("legged")                 # Variant(name, why, world={"lag_tau": 0.3}, kalman={})
-    v = variant("blind", world_overrides(["capture_radius=1.0"]))   # with --world overrides
+    v = variant("legged")                 # Variant(name, why, world={"lag_tau": 0.3}, ...)
+    v = variant("blind", {"capture_radius": 1.0})   # with --world overrides
+    values = run_values(TeacherConfig.preset_values("quick"), "teacher", v.data())
 
 The game agents and the HJI oracle follow the world (the 5-D lagged game where lag_tau > 0),
 so a variant never names them. Studies take `--variant NAME` and `--world KEY=VALUE`; the
@@ -11,18 +13,18 @@ overrides are part of every stage key that they reach (studies.plan).
 
 from __future__ import annotations
 
+import copy
 import json
-from collections.abc import Iterable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 
 from evaders.checks import ConfigError
 from learning.world.env import WorldConfig
+from learning.world.overrides import KALMAN_FIELDS, RUN_FIELDS, WORLD_FIELDS, check_overrides
 from learning.world.sensing import KalmanConfig
 
-#: what a run owns itself; a variant may not override it
-RUN_FIELDS = ("num_envs", "seed", "auto_reset", "device", "future_steps", "stagger_start")
-WORLD_FIELDS = tuple(f.name for f in fields(WorldConfig) if f.name not in RUN_FIELDS)
-KALMAN_FIELDS = tuple(f.name for f in fields(KalmanConfig))
+#: the training runs a variant may override, by the kind the studies' plan names them
+RUN_KINDS = ("teacher", "student", "direct_ppo")
 
 
 def spawn_prior_var(world: WorldConfig | None = None) -> tuple[float, float, float]:
@@ -49,10 +51,13 @@ class Variant:
     why: str
     world: Mapping = field(default_factory=dict)  # WorldConfig fields
     kalman: Mapping = field(default_factory=dict)  # KalmanConfig fields of the pursuer's filter
+    runs: Mapping = field(default_factory=dict)  # kind (RUN_KINDS) -> its config's fields
+    evaders: Mapping = field(default_factory=dict)  # registry evader -> its parameters
 
     def __post_init__(self) -> None:
         check_overrides(f"variant {self.name!r} world", self.world, WORLD_FIELDS)
         check_overrides(f"variant {self.name!r} kalman", self.kalman, KALMAN_FIELDS)
+        check_overrides(f"variant {self.name!r} runs", self.runs, RUN_KINDS)
         world, kalman = dict(self.world), dict(self.kalman)
         spawn_prior = kalman.get("initial_var") == SPAWN_PRIOR
         try:
@@ -60,10 +65,16 @@ class Variant:
             if spawn_prior:
                 kalman["initial_var"] = spawn_prior_var(built)
             KalmanConfig(**kalman)
+            for kind, over in self.runs.items():
+                _check_run(kind, over)
+            for name, params in self.evaders.items():
+                _check_evader(name, params)
         except (TypeError, ValueError) as e:  # ConfigError is a ValueError
             raise ConfigError(f"variant {self.name!r}: {e}") from None
         object.__setattr__(self, "world", world)
         object.__setattr__(self, "kalman", kalman)
+        object.__setattr__(self, "runs", copy.deepcopy(dict(self.runs)))
+        object.__setattr__(self, "evaders", copy.deepcopy(dict(self.evaders)))
         object.__setattr__(self, "_spawn_prior", spawn_prior)
 
     def with_world(self, overrides: Mapping) -> Variant:
@@ -72,15 +83,75 @@ class Variant:
         if not overrides:
             return self
         extra = ",".join(f"{k}={json.dumps(v)}" for k, v in sorted(overrides.items()))
+        return self._rebuild(f"{self.name}+{extra}", self.why, {**self.world, **overrides})
+
+    def _rebuild(self, name: str, why: str, world: Mapping) -> Variant:
         kalman = dict(self.kalman, initial_var=SPAWN_PRIOR) if self._spawn_prior else self.kalman
-        return Variant(f"{self.name}+{extra}", self.why, {**self.world, **overrides}, kalman)
+        return Variant(name, why, world, kalman, self.runs, self.evaders)
+
+    def data(self) -> dict:
+        """The variant as plain data, what a study's preset carries (studies.plan)."""
+        plain = {"name": self.name, "world": dict(self.world), "kalman": dict(self.kalman)}
+        return {**plain, "runs": copy.deepcopy(self.runs), "evaders": copy.deepcopy(self.evaders)}
 
 
-def check_overrides(owner: str, overrides: Mapping, allowed: Iterable[str]) -> None:
-    allowed = tuple(allowed)
-    unknown = sorted(set(overrides) - set(allowed))
-    if unknown:
-        raise ConfigError(f"{owner}: {', '.join(unknown)} not among {', '.join(allowed)}")
+def combined(name: str, why: str, *parts: Variant) -> Variant:
+    """The variants' overrides together, a later part's over an earlier's (a run's nested
+    config, e.g. its net, merged field by field); a spawn prior stays one."""
+    world, kalman, runs, evaders, prior = {}, {}, {}, {}, False
+    for v in parts:
+        world.update(v.world)
+        kalman.update(v.kalman)
+        if "initial_var" in v.kalman:
+            prior = v._spawn_prior
+        for kind, over in v.runs.items():
+            runs[kind] = _merged(runs.get(kind, {}), over)
+        for ev, params in v.evaders.items():
+            evaders[ev] = {**evaders.get(ev, {}), **params}
+    if prior:
+        kalman["initial_var"] = SPAWN_PRIOR
+    return Variant(name, why, world, kalman, runs, evaders)
+
+
+def _merged(values: Mapping, over: Mapping) -> dict:
+    """values with over on top; a nested config (a dict) is updated, not replaced."""
+    out = dict(values)
+    for k, x in over.items():
+        out[k] = {**out.get(k, {}), **x} if isinstance(x, Mapping) else copy.deepcopy(x)
+    return out
+
+
+def run_values(values: dict, kind: str, variant: Mapping | None, sensing: bool = False) -> dict:
+    """A training config's values (of run kind `kind`) in a variant (Variant.data(); None:
+    ideal): its world, its filter where the run senses, its overrides of that kind of run.
+    Nothing is added that the variant does not change, so ideal values stay as they were."""
+    v = variant or {}
+    values = _merged(values, v.get("runs", {}).get(kind, {}))
+    if v.get("world"):
+        values["world_overrides"] = dict(v["world"])
+    if sensing and v.get("kalman"):
+        values["kalman_overrides"] = dict(v["kalman"])
+    return values
+
+
+def _check_run(kind: str, over: Mapping) -> None:
+    """Builds the run kind's config with the overrides (a student of the game teacher)."""
+    from learning.training.direct_ppo import DirectPPOConfig
+    from learning.training.student import GAME_TEACHER, StudentConfig
+    from learning.training.teacher import TeacherConfig
+
+    cls = {"teacher": TeacherConfig, "student": StudentConfig, "direct_ppo": DirectPPOConfig}[kind]
+    own = ("world_overrides", "kalman_overrides", *RUN_FIELDS)  # a variant's world is its own group
+    check_overrides(f"runs[{kind!r}]", over, [f.name for f in fields(cls) if f.name not in own])
+    cls(**({"teacher": GAME_TEACHER} if kind == "student" else {}), **copy.deepcopy(dict(over)))
+
+
+def _check_evader(name: str, params: Mapping) -> None:
+    import evaders
+
+    if name not in evaders.names():
+        raise ConfigError(f"evaders: {name!r} is not a registered evader")
+    evaders.make(name, **params)
 
 
 def _legged_tau() -> float:
@@ -89,24 +160,40 @@ def _legged_tau() -> float:
     return LEGGED_TAU
 
 
-VARIANTS = {
-    v.name: v
-    for v in (
-        Variant("ideal", "our defaults: ideal unicycles, the filter starts at the true state"),
-        Variant(
-            "legged",
-            "the paper's pursuer is a quadruped whose walking controller tracks velocity "
-            "commands with a lag; the game agents and the oracle then play the 5-D lagged game",
-            world={"lag_tau": _legged_tau()},
-        ),
-        Variant(
-            "blind",
-            "the paper does not say the robot knows where the evader starts: the filter starts "
-            "from the spawn distribution's mean and variances, so the pursuer must find it first",
-            kalman={"init_mean": "zero", "initial_var": SPAWN_PRIOR},
-        ),
-    )
-}
+IDEAL = Variant("ideal", "our defaults: ideal unicycles, the filter starts at the true state")
+LEGGED = Variant(
+    "legged",
+    "the paper's pursuer is a quadruped whose walking controller tracks velocity commands with "
+    "a lag; the game agents and the oracle then play the 5-D lagged game",
+    world={"lag_tau": _legged_tau()},
+)
+BLIND = Variant(
+    "blind",
+    "the paper does not say the robot knows where the evader starts: the filter starts from "
+    "the spawn distribution's mean and variances, so the pursuer must find it first",
+    kalman={"init_mean": "zero", "initial_var": SPAWN_PRIOR},
+)
+BEARING = {"net": {"angle": "bearing"}}
+RELEASE = Variant(
+    "release",
+    "what the authors' code did where it differs from our defaults (SPEC, R columns): the "
+    "bearing as the networks' relative angle, the student's LSTM reset every 10 steps, "
+    "P0_theta = 0.1, one random-evader hold for all envs, and the paper's capture test d^2 <= 0.8",
+    world={"capture_radius": 0.8**0.5},
+    kalman={"initial_var": (1.0, 1.0, 0.1)},
+    runs={"teacher": BEARING, "student": {**BEARING, "memory_reset": 10}, "direct_ppo": BEARING},
+    evaders={"random": {"hold": "shared"}},
+)
+# blind after release: where the filter starts is blind's question, so its prior replaces
+# release's P0 (which only says how sure a filter started at the truth is)
+PAPER = combined(
+    "paper",
+    "legged + release + blind together: the closest to the paper's world we can build",
+    LEGGED,
+    RELEASE,
+    BLIND,
+)
+VARIANTS = {v.name: v for v in (IDEAL, LEGGED, BLIND, RELEASE, PAPER)}
 
 
 def variant(name: str, world: Mapping | None = None) -> Variant:
@@ -116,18 +203,3 @@ def variant(name: str, world: Mapping | None = None) -> Variant:
     v = VARIANTS[name]
     check_overrides("--world", world or {}, WORLD_FIELDS)
     return v.with_world(dict(world or {}))
-
-
-def world_overrides(items: Iterable[str]) -> dict:
-    """KEY=VALUE strings (VALUE read as JSON where it parses) -> WorldConfig overrides."""
-    out = {}
-    for text in items:
-        key, sep, value = text.partition("=")
-        if not sep or key not in WORLD_FIELDS:
-            known = ", ".join(WORLD_FIELDS)
-            raise ConfigError(f"--world {text!r} is not KEY=VALUE of a WorldConfig field ({known})")
-        try:
-            out[key] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key] = value
-    return out

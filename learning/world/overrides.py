@@ -1,0 +1,39 @@
+"""The names a world variant or a --world option may override, checked: WorldConfig and
+KalmanConfig fields, less what a run owns itself (learning.world.variants, RunConfig)."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Mapping
+from dataclasses import fields
+
+from evaders.checks import ConfigError
+from learning.world.env import WorldConfig
+from learning.world.sensing import KalmanConfig
+
+#: what a run owns itself; a variant may not override it
+RUN_FIELDS = ("num_envs", "seed", "auto_reset", "device", "future_steps", "stagger_start")
+WORLD_FIELDS = tuple(f.name for f in fields(WorldConfig) if f.name not in RUN_FIELDS)
+KALMAN_FIELDS = tuple(f.name for f in fields(KalmanConfig))
+
+
+def check_overrides(owner: str, overrides: Mapping, allowed: Iterable[str]) -> None:
+    allowed = tuple(allowed)
+    unknown = sorted(set(overrides) - set(allowed))
+    if unknown:
+        raise ConfigError(f"{owner}: {', '.join(unknown)} not among {', '.join(allowed)}")
+
+
+def world_overrides(items: Iterable[str]) -> dict:
+    """KEY=VALUE strings (VALUE read as JSON where it parses) -> WorldConfig overrides."""
+    out = {}
+    for text in items:
+        key, sep, value = text.partition("=")
+        if not sep or key not in WORLD_FIELDS:
+            known = ", ".join(WORLD_FIELDS)
+            raise ConfigError(f"--world {text!r} is not KEY=VALUE of a WorldConfig field ({known})")
+        try:
+            out[key] = json.loads(value)
+        except json.JSONDecodeError:
+            out[key] = value
+    return out
