@@ -1,5 +1,5 @@
-"""studies.claims on its smoke preset: every claim in three world variants, on one cache that
-the variants share where they may."""
+"""studies.claims on its smoke preset: every claim in the five world variants, on one cache
+that the variants share where they may."""
 
 from __future__ import annotations
 
@@ -15,7 +15,7 @@ def stage_folders(cache: Path, kind: str) -> set[str]:
     return {p.parent.name for p in cache.glob(f"{kind}/*/stage.json")}
 
 
-def test_claims_smoke_in_three_variants(tmp_path, monkeypatch, capsys):
+def test_claims_smoke_in_every_variant(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("HJREACH_CACHE", str(tmp_path / "hjreach"))
     cache, out = tmp_path / "cache", tmp_path / "claims"
     args = ["--preset", "smoke", "--cache", str(cache), "--out", str(out)]
@@ -23,20 +23,22 @@ def test_claims_smoke_in_three_variants(tmp_path, monkeypatch, capsys):
     capsys.readouterr()
     teachers_ideal = stage_folders(cache, "teacher")
     tubes_ideal = stage_folders(cache, "tube")
-    assert claims.main([*args, "--variants", "ideal,blind,legged"]) == 0
+    every = ["ideal", "blind", "legged", "release", "paper"]
+    assert claims.main([*args, "--variants", ",".join(every)]) == 0
     text = capsys.readouterr().out
 
     # blind differs from ideal only in sensing: it trained no teacher and solved no tube
-    # (legged, whose world differs, did both), and what no sensing stage feeds is the same
+    # (legged, release and paper, whose worlds differ, did both), and what no sensing stage
+    # feeds is the same
     stages, _ = claims.plan_variant(dict(preset_of("smoke"), size="smoke"), "blind")
     n_teachers = sum(s.run.endswith(":teacher") for s in stages)
     teachers = stage_folders(cache, "teacher")
     assert len(teachers_ideal) == n_teachers
-    assert len(teachers) == 2 * n_teachers and teachers_ideal < teachers
-    assert len(stage_folders(cache, "tube")) == 2 * len(tubes_ideal) == 2
+    assert len(teachers) == 4 * n_teachers and teachers_ideal < teachers
+    assert len(stage_folders(cache, "tube")) == 4 * len(tubes_ideal) == 4
 
     ds = xr.load_dataset(out / "claims.nc", engine="h5netcdf")
-    assert list(ds.variant.values) == ["ideal", "blind", "legged"]
+    assert list(ds.variant.values) == every
     for cid in ("C1 speed", "C1 reward", "C2", "C3", "C4", "C5 pi_rand", "C6 full", "C7"):
         assert cid in ds.claim.values
     assert set(ds.verdict.values.ravel()) <= {"yes", "partly", "no", "-"}
@@ -47,7 +49,7 @@ def test_claims_smoke_in_three_variants(tmp_path, monkeypatch, capsys):
     assert (c7.low <= c7.estimate).all() and (c7.estimate <= c7.high).all()
 
     md = (out / "claims.md").read_text()
-    assert "| claim | headline measure | ideal | blind | legged |" in md
+    assert "| claim | headline measure | ideal | blind | legged | release | paper |" in md
     assert "| variant | lookahead teacher (vs random) | partial student of it (vs random) |" in md
     assert md.strip() == text.strip()
     assert (out / "claims.png").stat().st_size > 10_000
