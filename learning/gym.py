@@ -4,6 +4,8 @@
     env = gymnasium.make("hjpursuit/Pursuit-v0", evader="dubins", sensing=True)
     envs = gymnasium.make_vec("hjpursuit/Pursuit-v0", num_envs=4096)   # one batched torch world
     pz = learning.gym.parallel_env(evader_features=("rel_pursuer", "time_to_go"))
+    env = gymnasium.make("hjpursuit/Pursuit-v0", sensing=True, variant="blind",
+                         world={"capture_radius": 1.0})   # a world variant, overrides on top
 
 The pursuer learns against any registered evader (or "pkg.module:Class"). Its observation is
 one float32 vector: the true relative state's features (px/5, py/5, sin, cos), or with
@@ -11,7 +13,9 @@ sensing the Kalman mean's, its log-variance and the detection flag (the partial 
 input); then the time to go (T - t) / T; then, with privileged=True, the evader's next K
 states (the lookahead teacher's input). Its action is the command [v, w] within the SPEC
 bounds; its reward the world's (-0.2 d^2 per step, +20 on capture). An episode terminates on
-capture and is truncated at the time limit.
+capture and is truncated at the time limit. `variant` names a world variant
+(learning.world.variants): its world, its filter (with sensing) and its evader parameters;
+`world` (WorldConfig fields) and the evader's keyword arguments go over it.
 
 The vector env is one PursuitEvasionEnv of num_envs environments: no Python loop over them.
 It resets finished environments in the same step (Gymnasium's SAME_STEP autoreset) and keeps
@@ -39,22 +43,34 @@ from learning.training.marl import MarlConfig
 from learning.world.env import PursuitEvasionEnv, WorldConfig
 from learning.world.features import POS_SCALE, future_features, rel_features, student_obs
 from learning.world.sensing import SensingConfig, camera
+from learning.world.variants import variant
 
 ID = "hjpursuit/Pursuit-v0"
 
 
-def sensing_of(sensing) -> SensingConfig | None:
+def sensing_of(sensing, kalman: dict | None = None) -> SensingConfig | None:
     """None/False: true state; True: the SPEC camera and filter; a number: that field of view
-    [rad]; or a SensingConfig."""
+    [rad] (both with the filter overrides `kalman`, a variant's); or a SensingConfig."""
     if sensing is None or sensing is False:
         return None
-    if sensing is True:
-        return SensingConfig()
     if isinstance(sensing, SensingConfig):
         return sensing
+    if sensing is True:
+        return camera(SensingConfig().detector.fov, **(kalman or {}))
     if isinstance(sensing, int | float):
-        return camera(float(sensing))
+        return camera(float(sensing), **(kalman or {}))
     raise TypeError(f"sensing = {sensing!r}: None, True, a field of view [rad] or SensingConfig")
+
+
+def in_variant(name: str | None, evader, world: dict | None, evader_params: dict):
+    """(world overrides, filter overrides, evader parameters) of a world variant
+    (learning.world.variants) with the caller's own on top. The variant's run overrides
+    (networks, the student's memory reset) are the learner's, not the environment's."""
+    if name is None:
+        return dict(world or {}), {}, dict(evader_params)
+    v = variant(name, world)
+    own = v.evaders.get(evader, {}) if isinstance(evader, str) else {}
+    return dict(v.world), dict(v.kalman), {**own, **evader_params}
 
 
 class PursuerView:
@@ -189,10 +205,11 @@ class _Batch:
     """What the single and the vector env share: the world, its view and the reset of the
     environments that finished."""
 
-    def __init__(self, n, evader, sensing, privileged, world, evader_params):
+    def __init__(self, n, evader, sensing, privileged, world, evader_params, variant=None):
         self.n, self.evader, self.privileged = n, evader, privileged
-        self.sensing = sensing_of(sensing)
-        self.world_overrides, self.evader_params = dict(world or {}), dict(evader_params)
+        world, kalman, evader_params = in_variant(variant, evader, world, evader_params)
+        self.sensing = sensing_of(sensing, kalman)
+        self.world_overrides, self.evader_params = world, evader_params
         self.view = PursuerView(_world(n, 0, privileged, world), self.sensing, privileged)
         self.env = None
         self.writer: _TrueStateWriter | None = None
@@ -255,8 +272,9 @@ class PursuitEnv(gymnasium.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, evader: str = "random", sensing=None, privileged: bool = False,
-                 world: dict | None = None, **evader_params):  # fmt: skip
-        self._b = _Batch(1, evader, sensing, privileged, world, evader_params)
+                 world: dict | None = None, variant: str | None = None,
+                 **evader_params):  # fmt: skip
+        self._b = _Batch(1, evader, sensing, privileged, world, evader_params, variant)
         self.observation_space = self._b.view.observation_space
         self.action_space = self._b.view.action_space
 
@@ -278,9 +296,10 @@ class PursuitVectorEnv(VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, num_envs: int = 4096, evader: str = "random", sensing=None,
-                 privileged: bool = False, world: dict | None = None, **evader_params):  # fmt: skip
+                 privileged: bool = False, world: dict | None = None,
+                 variant: str | None = None, **evader_params):  # fmt: skip
         self.num_envs = num_envs
-        self._b = _Batch(num_envs, evader, sensing, privileged, world, evader_params)
+        self._b = _Batch(num_envs, evader, sensing, privileged, world, evader_params, variant)
         self.single_observation_space = self._b.view.observation_space
         self.single_action_space = self._b.view.action_space
         self.observation_space = batch_space(self.single_observation_space, num_envs)
@@ -344,10 +363,11 @@ class PursuitParallelEnv(ParallelEnv):
     possible_agents = ["pursuer", "evader"]
 
     def __init__(self, sensing=None, world: dict | None = None,
-                 evader_features=("rel_pursuer", "time_to_go")):  # fmt: skip
+                 evader_features=("rel_pursuer", "time_to_go"),
+                 variant: str | None = None):  # fmt: skip
         self._features = MarlActorConfig(features=tuple(evader_features))
         self._reward = (MarlConfig.distance_reward, MarlConfig.capture_penalty)
-        self._b = _Batch(1, _Puppet, sensing, False, world, {})
+        self._b = _Batch(1, _Puppet, sensing, False, world, {}, variant)
         lim = self._b.view.world.evader
         self._spaces = {
             "pursuer": (self._b.view.observation_space, self._b.view.action_space),

@@ -121,3 +121,27 @@ def test_the_parallel_env_passes_pettingzoos_api_test_and_pays_the_evader():
     _, rewards, *_ = env.step(still)
     d2 = float(env._b.env.distance2[0])
     assert rewards["evader"] == pytest.approx(0.4 * d2) and rewards["pursuer"] < 0
+
+
+def test_a_world_variant_by_name_with_the_callers_overrides_on_top():
+    from learning.world.variants import VARIANTS
+
+    env = gymnasium.make(lg.ID, sensing=True, variant="blind", world={"capture_radius": 1.0})
+    env.reset(seed=0)
+    world = env.unwrapped._b.env
+    assert world.config.capture_radius == 1.0
+    assert world.sensing.kalman.init_mean == "zero"
+    assert world.sensing.kalman.initial_var == VARIANTS["blind"].kalman["initial_var"]
+    envs = gymnasium.make_vec(lg.ID, num_envs=8, variant="release")
+    envs.reset(seed=0)
+    world = envs._b.env
+    assert world.config.capture_radius == pytest.approx(0.8**0.5)
+    assert world.evader.config.hold == "shared"  # the variant's random evader
+    mine = gymnasium.make_vec(lg.ID, num_envs=8, variant="release", hold="episode")
+    mine.reset(seed=0)
+    assert mine._b.env.evader.config.hold == "episode"  # the caller's parameter wins
+    pz = lg.parallel_env(variant="legged")
+    pz.reset(seed=0)
+    assert pz._b.env.config.lag_tau == VARIANTS["legged"].world["lag_tau"]
+    with pytest.raises(ValueError, match="not one of"):
+        gymnasium.make(lg.ID, variant="moon")
