@@ -174,6 +174,19 @@ def _speed(alpha, spacings):
     return sum(a / h for a, h in zip(alpha, spacings, strict=True))
 
 
+#: the TVD Runge-Kutta stages of each order (Shu-Osher): stage k maps (u0, u_k, dt, L(u_k))
+#: to u_(k+1)
+_STAGES = {
+    1: (lambda u0, u, dt, r: u + dt * r,),
+    2: (lambda u0, u, dt, r: u + dt * r, lambda u0, u, dt, r: (u0 + u + dt * r) / 2),
+    3: (
+        lambda u0, u, dt, r: u + dt * r,
+        lambda u0, u, dt, r: 0.75 * u0 + 0.25 * (u + dt * r),
+        lambda u0, u, dt, r: u0 / 3 + 2 / 3 * (u + dt * r),
+    ),
+}
+
+
 # Wider vectors pay off on AVX-512 machines; XLA ignores the hint where the ISA lacks them.
 COMPILER_OPTIONS = {"xla_cpu_prefer_vector_width": "512"}
 
@@ -194,20 +207,26 @@ def make_advance(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
     rate = make_rate(game, grid, settings)
     order, cfl = settings.integrator, settings.cfl
 
+    # TVD-RK, one stage per trip of a loop, so the stencils always read a stored stage value:
+    # straight-line stages let XLA fuse a stage's update into the next one's stencil reads and
+    # recompute it at every offset (RK2 ran 2-4x slower per stage than RK3). Each stage keeps
+    # its own expression, so the values are bitwise those of the straight-line form.
+    combine = _STAGES[order]
+
     def rk_step(tau, values, tau_target):
-        r0, speed = rate(values)
         remaining = tau_target - tau
-        cfl_dt = cfl / speed
-        dt = jnp.minimum(cfl_dt, remaining)
-        v1 = values + dt * r0
-        if order == 1:
-            new = v1
-        elif order == 2:
-            new = (values + v1 + dt * rate(v1)[0]) / 2
-        else:
-            v2 = v1 + dt * rate(v1)[0]
-            v_half = 0.75 * values + 0.25 * v2
-            new = values / 3 + 2 / 3 * (v_half + dt * rate(v_half)[0])
+
+        def stage(k, carry):
+            u, dt, cfl_dt = carry
+            r, speed = rate(u)
+            first = k == 0
+            cfl_dt = jnp.where(first, cfl / speed, cfl_dt)
+            dt = jnp.where(first, jnp.minimum(cfl_dt, remaining), dt)
+            new = jax.lax.switch(k, combine, values, u, dt, r) if order > 1 else u + dt * r
+            return new, dt, cfl_dt
+
+        zero = jnp.zeros((), values.dtype)
+        new, dt, cfl_dt = jax.lax.fori_loop(0, order, stage, (values, zero, zero))
         # An infinite or NaN speed bound gives no usable step: stop rather than spin.
         stuck = ~(cfl_dt > 0) | ~jnp.isfinite(cfl_dt)
         return jnp.where(cfl_dt >= remaining, tau_target, tau + dt), new, stuck

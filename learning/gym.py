@@ -14,7 +14,7 @@ input); then the time to go (T - t) / T; then, with privileged=True, the evader'
 states (the lookahead teacher's input). Its action is the command [v, w] within the SPEC
 bounds; its reward the world's (-0.2 d^2 per step, +20 on capture). An episode terminates on
 capture and is truncated at the time limit. `variant` names a world variant
-(learning.world.variants): its world, its filter (with sensing) and its evader parameters;
+(learning.variants): its world, its filter (with sensing) and its evader parameters;
 `world` (WorldConfig fields) and the evader's keyword arguments go over it.
 
 The vector env is one PursuitEvasionEnv of num_envs environments: no Python loop over them.
@@ -40,10 +40,10 @@ from pettingzoo import ParallelEnv
 from evaders.base import Evader
 from evaders.marl import MarlActorConfig
 from learning.training.marl import MarlConfig
+from learning.variants import variant
 from learning.world.env import PursuitEvasionEnv, WorldConfig
 from learning.world.features import POS_SCALE, future_features, rel_features, student_obs
 from learning.world.sensing import SensingConfig, camera
-from learning.world.variants import variant
 
 ID = "hjpursuit/Pursuit-v0"
 
@@ -64,7 +64,7 @@ def sensing_of(sensing, kalman: dict | None = None) -> SensingConfig | None:
 
 def in_variant(name: str | None, evader, world: dict | None, evader_params: dict):
     """(world overrides, filter overrides, evader parameters) of a world variant
-    (learning.world.variants) with the caller's own on top. The variant's run overrides
+    (learning.variants) with the caller's own on top. The variant's run overrides
     (networks, the student's memory reset) are the learner's, not the environment's."""
     if name is None:
         return dict(world or {}), {}, dict(evader_params)

@@ -1,4 +1,4 @@
-"""The paper's claims C1-C7 measured in each world variant (learning.world.variants), to see
+"""The paper's claims C1-C7 measured in each world variant (learning.variants), to see
 which assumption each conclusion rests on.
 
     python -m studies.claims [--variants ideal,legged,blind] [--preset default|smoke|paper]
@@ -34,7 +34,7 @@ import xarray as xr  # noqa: E402
 from evaders.checks import ConfigError  # noqa: E402
 from learning.cli import OneLineParser  # noqa: E402
 from learning.eval.evaluate import write_netcdf  # noqa: E402
-from learning.world.variants import VARIANTS, variant  # noqa: E402
+from learning.variants import VARIANTS, variant  # noqa: E402
 from studies import (  # noqa: E402
     adaptation,
     collect,
@@ -256,7 +256,7 @@ def main(argv=None) -> int:
         f"Preset `{args.preset}`, seeds {preset['seeds']}. Each cell: the claim's headline "
         "measure, its 95 % interval over seeds (and ICs where the study resamples them), and "
         "whether the claim holds there (the studies' own tests). Variants "
-        "(learning.world.variants):",
+        "(learning.variants):",
         "",
         *(f"- `{n}`: {VARIANTS[n].why}." for n in names),
         "",

@@ -11,8 +11,8 @@ from pathlib import Path
 
 from evaders.checks import ConfigError
 from learning.cli import OneLineParser
+from learning.variants import VARIANTS, variant
 from learning.world.overrides import world_overrides
-from learning.world.variants import VARIANTS, variant
 from studies import pipeline
 from studies.plan import Plan
 from studies.presets import PIPELINE, pipeline_preset
@@ -34,7 +34,7 @@ def add_variant_arguments(ap, out: str) -> None:
     ap.add_argument(
         "--variant",
         default="ideal",
-        help=f"a world variant, one of {names} (learning.world.variants)",
+        help=f"a world variant, one of {names} (learning.variants)",
     )
     ap.add_argument(
         "--world",

@@ -38,7 +38,7 @@ from learning.eval.replay import draw_snapshot, episode  # noqa: E402
 from learning.training import curves  # noqa: E402
 from learning.training.student import StudentConfig  # noqa: E402
 from learning.training.teacher import TeacherConfig  # noqa: E402
-from learning.world.variants import run_values  # noqa: E402
+from learning.variants import run_values  # noqa: E402
 from studies import pipeline  # noqa: E402
 from studies.cli import add_variant_arguments, resolve_variant, write_command  # noqa: E402
 from studies.pipeline import Stage  # noqa: E402

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from learning.training.student import StudentConfig
 from learning.training.teacher import TeacherConfig
-from learning.world.variants import run_values
+from learning.variants import run_values
 from studies.pipeline import Stage
 
 TRAIN_EVADERS = ("random", "marl", "game")
@@ -32,7 +32,7 @@ def teacher_label(evader: str) -> str:
 
 
 class Plan:
-    """preset["variant"] (learning.world.variants' Variant.data(); none: ideal) reaches every
+    """preset["variant"] (learning.variants' Variant.data(); none: ideal) reaches every
     stage: its world overrides every stage's config, its filter those of the stages that sense,
     its run overrides the training configs of their kind and its evader parameters the stages
     that meet those evaders, each only where it is not empty, so the ideal world's keys are

@@ -124,7 +124,7 @@ def test_the_parallel_env_passes_pettingzoos_api_test_and_pays_the_evader():
 
 
 def test_a_world_variant_by_name_with_the_callers_overrides_on_top():
-    from learning.world.variants import VARIANTS
+    from learning.variants import VARIANTS
 
     env = gymnasium.make(lg.ID, sensing=True, variant="blind", world={"capture_radius": 1.0})
     env.reset(seed=0)

@@ -1,4 +1,4 @@
-"""World variants (learning.world.variants) through the studies' stage keys and into the runs."""
+"""World variants (learning.variants) through the studies' stage keys and into the runs."""
 
 from __future__ import annotations
 
@@ -10,9 +10,7 @@ import torch
 from evaders.checks import ConfigError
 from learning.training.student import StudentConfig
 from learning.training.teacher import TeacherConfig
-from learning.world.env import WorldConfig, spawn
-from learning.world.overrides import world_overrides
-from learning.world.variants import (
+from learning.variants import (
     VARIANTS,
     Variant,
     combined,
@@ -20,6 +18,8 @@ from learning.world.variants import (
     spawn_prior_var,
     variant,
 )
+from learning.world.env import WorldConfig, spawn
+from learning.world.overrides import world_overrides
 from studies import adaptation, direct_ppo, distillation, pipeline, train_vs_test_matrix
 from studies.plan import Plan
 from studies.presets import pipeline_preset

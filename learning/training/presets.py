@@ -160,7 +160,7 @@ class RunConfig(PresetConfig):
     eval_ics: int = 500
     max_minutes: float = 0.0  # stop after this much wall-clock; 0: no limit
     device: str = "cpu"
-    # a world variant (learning.world.variants): WorldConfig and KalmanConfig fields that
+    # a world variant (learning.variants): WorldConfig and KalmanConfig fields that
     # replace the run's own, for its world and, where it has one, its camera's filter
     world_overrides: dict = dataclasses.field(default_factory=dict)
     kalman_overrides: dict = dataclasses.field(default_factory=dict)

@@ -1,5 +1,5 @@
 """The names a world variant or a --world option may override, checked: WorldConfig and
-KalmanConfig fields, less what a run owns itself (learning.world.variants, RunConfig)."""
+KalmanConfig fields, less what a run owns itself (learning.variants, RunConfig)."""
 
 from __future__ import annotations
 
