@@ -1,9 +1,9 @@
 """The paper's claims C1-C7 measured in each world variant (learning.variants), to see
 which assumption each conclusion rests on.
 
-    python -m studies.claims [--variants ideal,legged,blind] [--preset default|smoke|paper]
-        [--seeds 0,1,2] [--jobs N] [--scheduler ADDR] [--out results/claims]
-        [--cache cache/studies]
+    python -m studies.claims [--variants ideal,blind,legged,release,paper]
+        [--preset default|smoke|paper] [--seeds 0,1,2] [--jobs N] [--scheduler ADDR]
+        [--out results/claims] [--cache cache/studies]
 
 In each variant, the stages of the studies behind the claims, on the shared pipeline:
 latent_ablation (C1, C2), distillation (C3, C4), adaptation (C5), train_vs_test_matrix (C6)
