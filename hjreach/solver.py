@@ -174,6 +174,10 @@ def _speed(alpha, spacings):
     return sum(a / h for a, h in zip(alpha, spacings, strict=True))
 
 
+# RK2's straight-line form compiles badly (the first stage's update fused into the second
+# stage's stencil reads, 2-4x slower per stage: 5-D medium 2.5 s -> 0.7 s looped); RK3's
+# does not, and runs 10-35 % faster unrolled than looped (3-D high and very_high)
+LOOPED_ORDERS = (2,)
 #: the TVD Runge-Kutta stages of each order (Shu-Osher): stage k maps (u0, u_k, dt, L(u_k))
 #: to u_(k+1)
 _STAGES = {
@@ -207,10 +211,8 @@ def make_advance(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
     rate = make_rate(game, grid, settings)
     order, cfl = settings.integrator, settings.cfl
 
-    # TVD-RK, one stage per trip of a loop, so the stencils always read a stored stage value:
-    # straight-line stages let XLA fuse a stage's update into the next one's stencil reads and
-    # recompute it at every offset (RK2 ran 2-4x slower per stage than RK3). Each stage keeps
-    # its own expression, so the values are bitwise those of the straight-line form.
+    # TVD-RK stage by stage, unrolled or (LOOPED_ORDERS) one stage per trip of a loop, where
+    # the stencils then read a stored stage value; each stage keeps its own expression.
     combine = _STAGES[order]
 
     def rk_step(tau, values, tau_target):
@@ -222,11 +224,20 @@ def make_advance(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
             first = k == 0
             cfl_dt = jnp.where(first, cfl / speed, cfl_dt)
             dt = jnp.where(first, jnp.minimum(cfl_dt, remaining), dt)
-            new = jax.lax.switch(k, combine, values, u, dt, r) if order > 1 else u + dt * r
+            if isinstance(k, int):  # unrolled
+                new = combine[k](values, u, dt, r)
+            else:
+                new = jax.lax.switch(k, combine, values, u, dt, r)
             return new, dt, cfl_dt
 
         zero = jnp.zeros((), values.dtype)
-        new, dt, cfl_dt = jax.lax.fori_loop(0, order, stage, (values, zero, zero))
+        if order in LOOPED_ORDERS:
+            new, dt, cfl_dt = jax.lax.fori_loop(0, order, stage, (values, zero, zero))
+        else:
+            carry = (values, zero, zero)
+            for k in range(order):
+                carry = stage(k, carry)
+            new, dt, cfl_dt = carry
         # An infinite or NaN speed bound gives no usable step: stop rather than spin.
         stuck = ~(cfl_dt > 0) | ~jnp.isfinite(cfl_dt)
         return jnp.where(cfl_dt >= remaining, tau_target, tau + dt), new, stuck
