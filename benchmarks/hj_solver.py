@@ -334,7 +334,7 @@ def markdown(rows, peak, peak_text) -> str:
             "ns/pt/step | ref ns/pt/step | max abs diff | load avg |",
             "|---|---|---|---|---|---|---|---|---|---|---|",
         ]
-        for r in sorted(lag, key=lambda r: order.index(r["accuracy"])):
+        for r in sorted(lag, key=lambda r: (r["horizon"], order.index(r["accuracy"]))):
             lines.append(
                 f"| {r['accuracy']} | {r['grid']} | {r['horizon']:g} | {r['steps']} | "
                 f"{r['ours_s']:.2f} | {r['reference_s']:.2f} | **{r['speedup']:.1f}x** | "
@@ -406,7 +406,8 @@ def merge(old: list[dict], new: list[dict]) -> list[dict]:
     """Rows of `new` replace the rows of `old` they re-measure."""
 
     def key(r):
-        return (r["case"], r.get("accuracy"), r.get("grid"), r.get("solver"), r.get("dissipation"))
+        return (r["case"], r.get("accuracy"), r.get("grid"), r.get("horizon"), r.get("solver"),
+                r.get("dissipation"))  # fmt: skip
 
     cases = {r["case"] for r in new if r["case"] == "holonomic_oracle"}
     fresh = {key(r) for r in new}
