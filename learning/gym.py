@@ -56,7 +56,7 @@ def sensing_of(sensing, kalman: dict | None = None) -> SensingConfig | None:
     if isinstance(sensing, SensingConfig):
         return sensing
     if sensing is True:
-        return camera(SensingConfig().detector.fov, **(kalman or {}))
+        return camera(**(kalman or {}))
     if isinstance(sensing, int | float):
         return camera(float(sensing), **(kalman or {}))
     raise TypeError(f"sensing = {sensing!r}: None, True, a field of view [rad] or SensingConfig")

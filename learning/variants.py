@@ -83,11 +83,9 @@ class Variant:
         if not overrides:
             return self
         extra = ",".join(f"{k}={json.dumps(v)}" for k, v in sorted(overrides.items()))
-        return self._rebuild(f"{self.name}+{extra}", self.why, {**self.world, **overrides})
-
-    def _rebuild(self, name: str, why: str, world: Mapping) -> Variant:
         kalman = dict(self.kalman, initial_var=SPAWN_PRIOR) if self._spawn_prior else self.kalman
-        return Variant(name, why, world, kalman, self.runs, self.evaders)
+        world = {**self.world, **overrides}
+        return Variant(f"{self.name}+{extra}", self.why, world, kalman, self.runs, self.evaders)
 
     def data(self) -> dict:
         """The variant as plain data, what a study's preset carries (studies.plan)."""
@@ -107,7 +105,7 @@ def combined(name: str, why: str, *parts: Variant) -> Variant:
         for kind, over in v.runs.items():
             runs[kind] = _merged(runs.get(kind, {}), over)
         for ev, params in v.evaders.items():
-            evaders[ev] = {**evaders.get(ev, {}), **params}
+            evaders[ev] = _merged(evaders.get(ev, {}), params)
     if prior:
         kalman["initial_var"] = SPAWN_PRIOR
     return Variant(name, why, world, kalman, runs, evaders)

@@ -167,9 +167,9 @@ def _world(future: bool, config: dict) -> WorldConfig:
 
 def _sensing(config: dict):
     """The SPEC camera and filter, with the variant's filter overrides (config["kalman"])."""
-    from learning.world.sensing import DetectorConfig, camera
+    from learning.world.sensing import camera
 
-    return camera(DetectorConfig().fov, **config.get("kalman", {}))
+    return camera(**config.get("kalman", {}))
 
 
 def _nanmean(a) -> float:

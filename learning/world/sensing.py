@@ -213,8 +213,9 @@ class KalmanFilter:
         self.update(y_t, detected)
 
 
-def camera(fov: float, init_mean: str = "truth", **kalman) -> SensingConfig:
-    """The SPEC camera and filter with another field of view [rad], initial filter mean and
-    any other KalmanConfig fields."""
+def camera(fov: float | None = None, init_mean: str = "truth", **kalman) -> SensingConfig:
+    """The SPEC camera and filter with another field of view [rad] (None: the SPEC's), initial
+    filter mean and any other KalmanConfig fields."""
     kf = KalmanConfig(**{"init_mean": init_mean, **kalman})
-    return SensingConfig(detector=DetectorConfig(fov=fov), kalman=kf)
+    detector = DetectorConfig() if fov is None else DetectorConfig(fov=fov)
+    return SensingConfig(detector=detector, kalman=kf)
