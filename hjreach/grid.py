@@ -156,9 +156,17 @@ class Grid:
         def take(start, stop):
             return jax.lax.slice_in_dim(values, start, stop, 1, axis)
 
+        inner = take(1, n) - take(0, n - 1)
         if self.periodic[axis]:
-            wrapped = jnp.concatenate([take(n - width, n), values, take(0, width)], axis=axis)
-            return jnp.diff(wrapped, axis=axis) * inv_h
+            # The differences of the wrapped array, cut from the n cyclic ones, so that XLA
+            # forms them in one pass (differencing a wrapped copy took two: 7 % of very_high)
+            wrap = take(0, 1) - take(n - 1, n)
+
+            def cut(start, stop):
+                return [jax.lax.slice_in_dim(inner, start, stop, 1, axis)] if stop > start else []
+
+            pieces = cut(n - width, n - 1) + [wrap, inner, wrap] + cut(0, width - 1)
+            return jnp.concatenate(pieces, axis=axis) * inv_h
         first, second = take(0, 1), take(1, 2)
         last, before = take(n - 1, n), take(n - 2, n - 1)
         if self.boundary_of(axis) == "extrapolate":
@@ -169,7 +177,6 @@ class Grid:
         reps = [width if j == axis else 1 for j in range(values.ndim)]
         left = jnp.tile(lo_step, reps)
         right = jnp.tile(hi_step, reps)
-        inner = take(1, n) - take(0, n - 1)
         return jnp.concatenate([left, inner, right], axis=axis) * inv_h
 
     def central_gradient(self, values: jnp.ndarray) -> jnp.ndarray:

@@ -102,16 +102,27 @@ def check_grid(game: ControlAffineGame, grid: Grid, settings: SolverSettings) ->
             )
 
 
+#: fp32 lanes of the vectors XLA is asked for (COMPILER_OPTIONS: 512 bits)
+VECTOR_LANES = 16
+
+
 def storage_order(grid: Grid) -> tuple[int, ...]:
-    """The axis order the values are stored and differenced in: the grid's own, unless its last
-    axis is short, when its longest axis goes last. XLA vectorises along the last axis, and a
-    short one wastes the vector lanes: the 3-D game on 121x121x9 ran medium at 38 ns per point
-    per step, on 33x33x120 at 7.5 (the 5-D lagged game's last axis, w_p, has 7-9 points)."""
+    """The axis order the values are stored and differenced in. XLA vectorises along the last
+    axis, and its trailing partial vector wastes lanes, so the axis that fills its vectors best
+    (n / (16 ceil(n / 16)); the longest, then the first, on ties) goes last, the others keep
+    their order. Measured per point per step: the 3-D game on 121x121x9 ran medium at 38 ns
+    with theta (9) last, 7.5 on 33x33x120; on 51x51x36 medium 6.1 -> 4.4 ns and very_high
+    13.9 -> 13.0 with x last; 101x101x64 keeps theta (64) last, where x last was 3-10 %
+    slower. The 5-D lagged game's w_p (7-9 points) gives way to p_x."""
     n = grid.shape
-    longest = max(range(len(n)), key=lambda i: (n[i], -i))
-    if n[-1] >= 12 or n[longest] < 2 * n[-1]:
+
+    def fill(i):
+        return n[i] / (VECTOR_LANES * math.ceil(n[i] / VECTOR_LANES)), n[i], -i
+
+    best = max(range(len(n)), key=fill)
+    if fill(best)[:2] == fill(len(n) - 1)[:2]:
         return tuple(range(len(n)))
-    return tuple(i for i in range(len(n)) if i != longest) + (longest,)
+    return tuple(i for i in range(len(n)) if i != best) + (best,)
 
 
 def make_rate(game: ControlAffineGame, grid: Grid, settings: SolverSettings):

@@ -42,3 +42,21 @@ def test_gradient_interpolation_with_wrap():
     g = np.asarray(grid.interpolate(grads, q))
     np.testing.assert_allclose(g[:, 0], 3.0, atol=1e-4)
     np.testing.assert_allclose(g[:, 1], np.cos(q[:, 1]), atol=5e-3)
+
+
+def test_padded_differences_are_those_of_the_padded_array():
+    """Differences formed without building the padded array equal, bit for bit on the periodic
+    axis and to round-off on the extrapolated one, the differences of `Grid.pad`."""
+    grid = hjreach.Grid((0.0, -math.pi), (1.0, math.pi), (9, 12), (False, True))
+    rng = np.random.default_rng(1)
+    values = rng.normal(size=grid.shape).astype(np.float32)
+    for axis in (0, 1):
+        for width in (1, 2, 3):
+            got = np.asarray(grid.padded_differences(values, axis, width))
+            padded = np.asarray(grid.pad(values, axis, width))
+            want = np.diff(padded, axis=axis) * np.float32(1.0 / grid.spacings[axis])
+            assert got.shape == want.shape
+            if grid.periodic[axis]:
+                np.testing.assert_array_equal(got, want)
+            else:
+                np.testing.assert_allclose(got, want, rtol=1e-5, atol=1e-5)

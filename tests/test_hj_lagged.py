@@ -64,3 +64,16 @@ def test_the_storage_order_does_not_change_the_numbers(monkeypatch):
     assert permuted["value"].dims == own["value"].dims
     np.testing.assert_allclose(permuted["value"].values, own["value"].values, atol=1e-6)
     assert np.abs(permuted["value"].values[-1] - permuted["value"].values[0]).max() > 0.1
+
+
+def test_the_axis_that_fills_its_vectors_best_is_stored_last():
+    from hjreach import solver
+
+    def order(shape):
+        return solver.storage_order(hjreach.RelativeUnicycleGame.default_grid(shape, 10.0))
+
+    assert order((51, 51, 36)) == (1, 2, 0)  # 51 fills 51/64 of its vectors, 36 only 36/48
+    assert order((101, 101, 64)) == (0, 1, 2)  # 64 fills them all
+    assert order((121, 121, 9)) == (1, 2, 0)
+    assert order((33, 33, 120)) == (0, 1, 2)
+    assert order((48, 48, 48)) == (0, 1, 2)  # a tie keeps the grid's order
