@@ -27,7 +27,7 @@ import hjreach
 from benchmarks import report
 from benchmarks.hj_reference import reference_solve
 from hjreach.schemes import get_scheme
-from hjreach.solver import compiled_advance, make_rate
+from hjreach.solver import compiled_advance, make_rate, storage_order
 
 
 def _best_of(fn, repeats):
@@ -41,7 +41,7 @@ def _best_of(fn, repeats):
 
 def flops_per_point_stage(game, grid, settings) -> float:
     rate = jax.jit(make_rate(game, grid, settings))
-    spec = jax.ShapeDtypeStruct(grid.shape, np.float32)
+    spec = jax.ShapeDtypeStruct(grid.permuted(storage_order(grid)).shape, np.float32)
     cost = rate.lower(spec).compile().cost_analysis()
     cost = cost[0] if isinstance(cost, list) else cost
     return float(cost.get("flops", float("nan"))) / grid.size

@@ -11,7 +11,7 @@ of evaluation and the studies' tube stage.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 from torch import Tensor
@@ -24,7 +24,8 @@ ACCURACIES = ("low", "medium", "high", "very_high")
 
 @dataclass(frozen=True)
 class GameSolveConfig:
-    """How the value tube is solved (the disk cache key hashes these) and read (the last four)."""
+    """How the value tube is solved (the disk cache key hashes these; tie_tol to backend say how
+    it is read)."""
 
     shape: tuple[int, int, int] = (101, 101, 64)
     extent: float = 15.0  # [m] the grid spans [-extent, extent]^2 x [-pi, pi)
@@ -44,6 +45,18 @@ class GameSolveConfig:
     # (results/benchmarks/hj_solver.md)
     lag_shape: tuple[int, int, int, int, int] = (41, 41, 24, 7, 7)
     lag_extent: float = 8.0
+    # the HJI oracle of a lagged world reads the 5-D game solved with this dissipation. On the
+    # coarse velocity axes the global bound's dissipation (10 and 13 per s at tau = 0.3) makes
+    # the capture set grow too slowly: its time to capture falls as those axes are refined, to
+    # where the local-local one already is (results/lagged_oracle). The agents keep
+    # `dissipation`: on the local-local tube they capture less (results/lagged/local_local)
+    lag_oracle_dissipation: str = "local_local"
+
+    def oracle(self, lag_tau: float) -> GameSolveConfig:
+        """The solve the HJI oracle of a world with this lag reads."""
+        if lag_tau > 0:
+            return replace(self, dissipation=self.lag_oracle_dissipation)
+        return self
 
     def extent_for(self, lag_tau: float) -> float:
         """The half-width in px, py of the grid the game of a world with this lag is solved on."""
@@ -69,7 +82,8 @@ class GameSolveConfig:
         check_number(c, "extent", self.extent, 0.0, 1e4, lo_open=True)
         check_number(c, "save_every", self.save_every, 0.0, 1e4, lo_open=True)
         check_choice(c, "accuracy", self.accuracy, ACCURACIES)
-        check_choice(c, "dissipation", self.dissipation, ("global", "local", "local_local"))
+        for name in ("dissipation", "lag_oracle_dissipation"):
+            check_choice(c, name, getattr(self, name), ("global", "local", "local_local"))
         check_number(c, "tie_tol", self.tie_tol, 0.0, 1.0)
         check_number(c, "hold", self.hold, 0.0, 1e3)
         check_choice(c, "backend", self.backend, ("fused", "jax"))

@@ -28,7 +28,7 @@ VERSIONS = {
     "marl": 1,  # 1: the same PPO change
     "student": 0,
     "evaluate": 0,
-    "oracles": 0,
+    "oracles": 1,  # 1: a lagged world's HJI oracle reads the local-local 5-D tube
     "finetune": 0,
     "direct_ppo": 1,  # 1: the same PPO change
 }

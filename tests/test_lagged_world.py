@@ -1,6 +1,7 @@
 """A world whose pursuer lags (lag_tau > 0): the game agents and the HJI oracle play the 5-D
 lagged game (hjreach.LaggedUnicycleGame) by themselves, the game pursuer captures the game
-evader at about the 5-D HJI time, and a game pursuer that ignores its lag does worse."""
+evader at about the 5-D HJI time (the oracle reads the local-local solve, the agents the
+global one), and a game pursuer that ignores its lag does worse."""
 
 from __future__ import annotations
 
@@ -8,6 +9,7 @@ import numpy as np
 import torch
 
 from evaders.unicycle import UnicycleLimits
+from evaders.value_tube import GameSolveConfig, game_policy
 from learning import agents
 from learning.eval.evaluate import evaluate
 from learning.world.env import WorldConfig
@@ -25,6 +27,22 @@ def test_the_game_pursuer_captures_at_the_5d_hji_time_and_ignoring_the_lag_costs
                   params={"game": game})  # fmt: skip
     hji = ds.hji_time.values
     assert np.isfinite(hji).all() and "lagged" in ds.hji_time.attrs.get("game", "lagged")
+    # the oracle reads the local-local solve, the agents the global one
+    config = GameSolveConfig(**game)
+    keys = [
+        game_policy(
+            world.pursuer,
+            world.evader,
+            world.capture_radius,
+            world.horizon_s,
+            c,
+            progress=False,
+            lag_tau=world.lag_tau,
+        )[1]  # fmt: skip
+        for c in (config, config.oracle(world.lag_tau))
+    ]
+    assert keys[0] != keys[1] == ds.hji_time.attrs["value_key"]
+    assert config.oracle(0.0) == config  # the 3-D game's oracle reads the agents' tube
     lagged, naive = (
         ds.sel(pursuer="game", evader="game"),
         ds.sel(pursuer="game-ideal", evader="game"),

@@ -167,7 +167,7 @@ def evaluate(
 
 def _add_hji(ds, ics, world, game_params):
     solve = {k: v for k, v in game_params.items() if k in GameSolveConfig.__dataclass_fields__}
-    config = GameSolveConfig(**solve)
+    config = GameSolveConfig(**solve).oracle(world.lag_tau)
     policy, key = game_policy(
         world.pursuer, world.evader, world.capture_radius, world.horizon_s, config,
         progress=False, lag_tau=world.lag_tau,
