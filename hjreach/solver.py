@@ -238,7 +238,12 @@ def make_advance(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
             if isinstance(k, int):  # unrolled
                 new = combine[k](values, u, dt, r)
             else:
-                new = jax.lax.switch(k, combine, values, u, dt, r)
+                # every stage's update, then a select: elementwise and fused into the rate's
+                # last pass, where lax.switch's conditional cost a pass and copies of the
+                # carry (3-D medium 4.65 -> 3.79 ns per point per step)
+                new = combine[0](values, u, dt, r)
+                for j in range(1, order):
+                    new = jnp.where(k == j, combine[j](values, u, dt, r), new)
             return new, dt, cfl_dt
 
         zero = jnp.zeros((), values.dtype)
