@@ -116,11 +116,11 @@ def storage_order(grid: Grid) -> tuple[int, ...]:
     slower. The 5-D lagged game's w_p (7-9 points) gives way to p_x."""
     n = grid.shape
 
-    def fill(i):
-        return n[i] / (VECTOR_LANES * math.ceil(n[i] / VECTOR_LANES)), n[i], -i
+    def fill(i):  # the share of its vectors' lanes an axis fills, then its length
+        return n[i] / (VECTOR_LANES * math.ceil(n[i] / VECTOR_LANES)), n[i]
 
-    best = max(range(len(n)), key=fill)
-    if fill(best)[:2] == fill(len(n) - 1)[:2]:
+    best = max(range(len(n)), key=lambda i: (fill(i), -i))
+    if fill(best) == fill(len(n) - 1):
         return tuple(range(len(n)))
     return tuple(i for i in range(len(n)) if i != best) + (best,)
 
