@@ -113,7 +113,8 @@ def storage_order(grid: Grid) -> tuple[int, ...]:
     their order. Measured per point per step: the 3-D game on 121x121x9 ran medium at 38 ns
     with theta (9) last, 7.5 on 33x33x120; on 51x51x36 medium 6.1 -> 4.4 ns and very_high
     13.9 -> 13.0 with x last; 101x101x64 keeps theta (64) last, where x last was 3-10 %
-    slower. The 5-D lagged game's w_p (7-9 points) gives way to p_x."""
+    slower. The 5-D lagged game's w_p (7-9 points) gives way to p_x on 41x41x24x7x7 and to
+    theta (16) on 21x21x16x9x9 (very_high 3.6 -> 2.0 s over 1 s)."""
     n = grid.shape
 
     def fill(i):  # the share of its vectors' lanes an axis fills, then its length
