@@ -48,16 +48,23 @@ def flops_per_point_stage(game, grid, settings) -> float:
 
 
 def peak_gflops() -> tuple[float, str]:
-    """2 FMA units x 16 fp32 lanes (AVX-512) x 2 flops x clock x cores, from /proc/cpuinfo."""
-    mhz, lanes = 0.0, 8
+    """cores x 2 FMA units x fp32 lanes x 2 flops x clock, from /proc/cpuinfo: 16 lanes with
+    AVX-512, else 8, but 4 on AMD's Zen 1 (family 23, model < 0x30), whose FMA units are 128
+    bits wide and split each 256-bit instruction in two."""
+    mhz, lanes, info = 0.0, 8, {}
     try:
         text = open("/proc/cpuinfo").read()
         mhz = max(float(line.split(":")[1]) for line in text.splitlines() if "cpu MHz" in line)
-        lanes = 16 if "avx512f" in text else 8
+        info = dict(
+            (k.strip(), v.strip())
+            for k, _, v in (line.partition(":") for line in text.splitlines())
+        )
     except (OSError, ValueError):
         pass
-    import os
-
+    if " avx512f" in info.get("flags", ""):
+        lanes = 16
+    elif info.get("vendor_id") == "AuthenticAMD" and info.get("cpu family") == "23":
+        lanes = 4 if int(info.get("model", "0")) < 0x30 else 8
     cores = os.cpu_count() or 1
     peak = cores * 2 * lanes * 2 * mhz / 1e3
     return peak, f"{cores} cores x 2 FMA x {lanes} lanes x 2 flop x {mhz:.0f} MHz"

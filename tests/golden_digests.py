@@ -1,12 +1,22 @@
 """Digests of a studies run's deterministic numbers, against tests/golden/smoke.json: the
 golden run of the smoke main job, with the code version of every stage (studies.stages.VERSIONS,
-and hjreach.solver.FORMAT_VERSION for the tube). Refresh it with HJPURSUIT_UPDATE_GOLDEN=1."""
+and hjreach.solver.FORMAT_VERSION for the tube). Refresh it with HJPURSUIT_UPDATE_GOLDEN=1.
+
+The numbers are deterministic on one kind of machine, not across kinds: torch's CPU kernels
+pick their code by instruction set, so a teacher trained on an AVX-512 Xeon and on an AVX2
+EPYC differ in their last bits (and so does all that is computed from it), while the HJI
+tube agrees. So the file keeps one golden run per `machine_class()`. On a class it has no
+run for, only the stages on which every recorded class agrees are compared, and the test
+says which it could not check.
+"""
 
 from __future__ import annotations
 
 import hashlib
 import json
 import os
+import platform
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -58,20 +68,71 @@ def measured(records: dict) -> dict:
     return {n: {"version": version(r), "digest": stage_digest(r)} for n, r in records.items()}
 
 
+def machine_class() -> str:
+    """What decides the bits of a run here: CPU vendor, widest vector extension, torch."""
+    vendor, isa = platform.machine(), "base"
+    try:
+        info = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        info = ""
+    for line in info.splitlines():
+        if line.startswith("vendor_id"):
+            vendor = line.split(":")[1].strip()
+        elif line.startswith("flags"):
+            flags = set(line.split(":")[1].split())
+            isa = next((f for f in ("avx512f", "avx2") if f in flags), isa)
+    return f"{vendor}-{isa}-torch{torch.__version__}"
+
+
+def _golden_runs() -> dict:
+    return json.loads(GOLDEN.read_text())["machines"] if GOLDEN.exists() else {}
+
+
+def _golden_here(runs: dict) -> tuple[dict, list[str]]:
+    """This class's golden run; on a class with none, the stages (and extras) on which every
+    recorded class agrees, and the names left unchecked."""
+    here = machine_class()
+    if here in runs:
+        return runs[here], []
+    if len(runs) < 2:  # one class cannot tell what is machine-independent
+        raise AssertionError(
+            f"{GOLDEN.name} has no golden run for {here} and too few others to compare against: "
+            "record one with HJPURSUIT_UPDATE_GOLDEN=1"
+        )
+    first, *others = runs.values()
+    stages = {n: g for n, g in first["stages"].items()
+              if all(o["stages"].get(n) == g for o in others)}  # fmt: skip
+    extras = {k: v for k, v in first.items()
+              if k != "stages" and all(o.get(k) == v for o in others)}  # fmt: skip
+    unchecked = sorted(set(first["stages"]) - set(stages)) + sorted(
+        set(first) - {"stages", *extras}
+    )
+    warnings.warn(
+        f"{GOLDEN.name} has no golden run for {here}: compared the {len(stages)} stages that "
+        f"every recorded class agrees on; {len(unchecked)} are machine-dependent and "
+        "were not checked (record this class with HJPURSUIT_UPDATE_GOLDEN=1)",
+        stacklevel=3,
+    )
+    return {**extras, "stages": stages}, unchecked
+
+
 def compare(records: dict, extra: dict | None = None, complete: bool = False) -> list[str]:
     """What differs from the golden run, each with what to do about it; [] if nothing.
     complete: the records are a whole golden run, so a golden stage missing is reported."""
     now = {"stages": measured(records), **(extra or {})}
+    runs = _golden_runs()
     if os.environ.get("HJPURSUIT_UPDATE_GOLDEN"):
         GOLDEN.parent.mkdir(exist_ok=True)
-        old = json.loads(GOLDEN.read_text()) if GOLDEN.exists() else {"stages": {}}
-        merged = {**old, **now, "stages": {**old["stages"], **now["stages"]}}
-        GOLDEN.write_text(json.dumps(merged, indent=1, sort_keys=True) + "\n")
+        old = runs.get(machine_class(), {"stages": {}})
+        runs[machine_class()] = {**old, **now, "stages": {**old["stages"], **now["stages"]}}
+        GOLDEN.write_text(json.dumps({"machines": runs}, indent=1, sort_keys=True) + "\n")
         return []
-    golden = json.loads(GOLDEN.read_text())
+    golden, unchecked = _golden_here(runs)
     problems = []
     for n, m in now["stages"].items():
         g = golden["stages"].get(n)
+        if n in unchecked:
+            continue
         if g is None:
             problems.append(f"{n}: not in {GOLDEN.name}; refresh it (HJPURSUIT_UPDATE_GOLDEN=1)")
         elif m["digest"] != g["digest"] and m["version"] == g["version"]:
@@ -86,6 +147,6 @@ def compare(records: dict, extra: dict | None = None, complete: bool = False) ->
         for n in sorted(set(golden["stages"]) - set(now["stages"])):
             problems.append(f"{n}: in {GOLDEN.name} but not run; refresh it if it is gone")
     for k, v in (extra or {}).items():
-        if golden.get(k) != v:
+        if k not in unchecked and golden.get(k) != v:
             problems.append(f"{k}: {v} differs from the golden run's {golden.get(k)}")
     return problems
