@@ -128,21 +128,33 @@ def compare(records: dict, extra: dict | None = None, complete: bool = False) ->
         GOLDEN.write_text(json.dumps({"machines": runs}, indent=1, sort_keys=True) + "\n")
         return []
     golden, unchecked = _golden_here(runs)
-    problems = []
+    problems, behind = [], []
     for n, m in now["stages"].items():
         g = golden["stages"].get(n)
         if n in unchecked:
             continue
-        if g is None:
+        if g is not None and g["version"] == m["version"]:
+            if m["digest"] != g["digest"]:
+                problems.append(
+                    f"{n}: its numbers changed but its code version is still {g['version']}: "
+                    "bump studies.stages.VERSIONS (or hjreach's FORMAT_VERSION for the tube), "
+                    "then refresh the golden file (HJPURSUIT_UPDATE_GOLDEN=1)"
+                )
+        elif any(r["stages"].get(n, {}).get("version") == m["version"] for r in runs.values()):
+            behind.append(n)  # recorded at this version on another class only
+        elif g is None:
             problems.append(f"{n}: not in {GOLDEN.name}; refresh it (HJPURSUIT_UPDATE_GOLDEN=1)")
-        elif m["digest"] != g["digest"] and m["version"] == g["version"]:
-            problems.append(
-                f"{n}: its numbers changed but its code version is still {g['version']}: bump "
-                "studies.stages.VERSIONS (or hjreach's FORMAT_VERSION for the tube), then "
-                "refresh the golden file (HJPURSUIT_UPDATE_GOLDEN=1)"
-            )
         elif m["digest"] != g["digest"]:
             problems.append(f"{n}: version bumped; refresh the golden file")
+    if behind:
+        # A change recorded on another class: this class's run is stale below it, so what
+        # it has and lacks (and the matrix made from those stages) says nothing.
+        warnings.warn(
+            f"{GOLDEN.name}: the golden run of {machine_class()} is behind another class's on "
+            f"{len(behind)} stages (not checked; refresh it on such a machine)",
+            stacklevel=2,
+        )
+        return problems
     if complete:
         for n in sorted(set(golden["stages"]) - set(now["stages"])):
             problems.append(f"{n}: in {GOLDEN.name} but not run; refresh it if it is gone")

@@ -22,9 +22,9 @@ def _golden(tmp_path, monkeypatch, here: str):
     monkeypatch.delenv("HJPURSUIT_UPDATE_GOLDEN", raising=False)
 
 
-def _now(monkeypatch, tube="t", teacher="z"):
-    digests = {"tube/1": tube, "teacher/2": teacher}
-    records = {n: {"version": 1, "digest": d} for n, d in digests.items()}
+def _now(monkeypatch, tube="t", teacher="z", teacher_version=1):
+    records = {"tube/1": {"version": 1, "digest": tube},
+               "teacher/2": {"version": teacher_version, "digest": teacher}}  # fmt: skip
     monkeypatch.setattr(golden_digests, "measured", lambda _: records)
 
 
@@ -56,3 +56,23 @@ def test_updating_records_only_this_class(tmp_path, monkeypatch):
     runs = json.loads(golden_digests.GOLDEN.read_text())["machines"]
     assert runs["C-avx2"]["stages"]["teacher/2"]["digest"] == "z"
     assert runs["A-avx512f"]["stages"]["teacher/2"]["digest"] == "x"
+
+
+def test_a_class_behind_another_is_checked_where_it_is_current(tmp_path, monkeypatch):
+    # a change recorded on B (teacher version 2, a new matrix); A has not been refreshed
+    _golden(tmp_path, monkeypatch, "B-avx2")
+    _now(monkeypatch, teacher="w", teacher_version=2)
+    monkeypatch.setenv("HJPURSUIT_UPDATE_GOLDEN", "1")
+    assert golden_digests.compare({}, {"matrix": "m4"}, complete=True) == []
+    monkeypatch.delenv("HJPURSUIT_UPDATE_GOLDEN")
+    monkeypatch.setattr(golden_digests, "machine_class", lambda: "A-avx512f")
+    _now(monkeypatch, teacher="v", teacher_version=2)
+    with pytest.warns(UserWarning, match="behind another class's on 1 stages"):
+        assert golden_digests.compare({}, {"matrix": "m5"}, complete=True) == []
+    _now(monkeypatch, tube="changed", teacher="v", teacher_version=2)  # current there: checked
+    with pytest.warns(UserWarning):
+        problems = golden_digests.compare({}, {"matrix": "m5"}, complete=True)
+    assert [p.split(":")[0] for p in problems] == ["tube/1"]
+    _now(monkeypatch, teacher="v", teacher_version=3)  # a version no class has recorded
+    problems = golden_digests.compare({}, {"matrix": "m5"}, complete=True)
+    assert problems[0].startswith("teacher/2: version bumped")
