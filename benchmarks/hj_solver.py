@@ -51,17 +51,9 @@ def peak_gflops() -> tuple[float, str]:
     """cores x 2 FMA units x fp32 lanes x 2 flops x clock, from /proc/cpuinfo: 16 lanes with
     AVX-512, else 8, but 4 on AMD's Zen 1 (family 23, model < 0x30), whose FMA units are 128
     bits wide and split each 256-bit instruction in two."""
-    mhz, lanes, info = 0.0, 8, {}
-    try:
-        text = open("/proc/cpuinfo").read()
-        mhz = max(float(line.split(":")[1]) for line in text.splitlines() if "cpu MHz" in line)
-        info = dict(
-            (k.strip(), v.strip())
-            for k, _, v in (line.partition(":") for line in text.splitlines())
-        )
-    except (OSError, ValueError):
-        pass
-    if " avx512f" in info.get("flags", ""):
+    info = report.cpu_info()
+    mhz, lanes = float(info.get("cpu MHz", 0.0)), 8
+    if "avx512f" in info.get("flags", "").split():
         lanes = 16
     elif info.get("vendor_id") == "AuthenticAMD" and info.get("cpu family") == "23":
         lanes = 4 if int(info.get("model", "0")) < 0x30 else 8

@@ -18,15 +18,22 @@ def write_atomic(path: Path, text: str) -> None:
     os.replace(tmp, path)
 
 
-def machine() -> str:
-    cpu = platform.processor() or platform.machine()
+def cpu_info() -> dict[str, str]:
+    """The first processor's fields in /proc/cpuinfo ("model name", "flags", "cpu MHz", ...);
+    {} where there is none."""
     try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
+        text = Path("/proc/cpuinfo").read_text()
     except OSError:
-        pass
+        return {}
+    info = {}
+    for line in text.split("\n\n", 1)[0].splitlines():
+        key, _, value = line.partition(":")
+        info[key.strip()] = value.strip()
+    return info
+
+
+def machine() -> str:
+    cpu = cpu_info().get("model name") or platform.processor() or platform.machine()
     return f"{cpu}, {os.cpu_count()} logical cores, Python {sys.version.split()[0]}"
 
 

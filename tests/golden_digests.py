@@ -23,6 +23,7 @@ import numpy as np
 import torch
 import xarray as xr
 
+from benchmarks.report import cpu_info
 from hjreach.solver import FORMAT_VERSION
 from studies.stages import VERSIONS
 
@@ -70,28 +71,19 @@ def measured(records: dict) -> dict:
 
 def machine_class() -> str:
     """What decides the bits of a run here: CPU vendor, widest vector extension, torch."""
-    vendor, isa = platform.machine(), "base"
-    try:
-        info = Path("/proc/cpuinfo").read_text()
-    except OSError:
-        info = ""
-    for line in info.splitlines():
-        if line.startswith("vendor_id"):
-            vendor = line.split(":")[1].strip()
-        elif line.startswith("flags"):
-            flags = set(line.split(":")[1].split())
-            isa = next((f for f in ("avx512f", "avx2") if f in flags), isa)
-    return f"{vendor}-{isa}-torch{torch.__version__}"
+    info = cpu_info()
+    flags = set(info.get("flags", "").split())
+    isa = next((f for f in ("avx512f", "avx2") if f in flags), "base")
+    return f"{info.get('vendor_id', platform.machine())}-{isa}-torch{torch.__version__}"
 
 
 def _golden_runs() -> dict:
     return json.loads(GOLDEN.read_text())["machines"] if GOLDEN.exists() else {}
 
 
-def _golden_here(runs: dict) -> tuple[dict, list[str]]:
-    """This class's golden run; on a class with none, the stages (and extras) on which every
+def _golden_here(runs: dict, here: str) -> tuple[dict, list[str]]:
+    """Class `here`'s golden run; on a class with none, the stages (and extras) on which every
     recorded class agrees, and the names left unchecked."""
-    here = machine_class()
     if here in runs:
         return runs[here], []
     if len(runs) < 2:  # one class cannot tell what is machine-independent
@@ -120,19 +112,19 @@ def compare(records: dict, extra: dict | None = None, complete: bool = False) ->
     """What differs from the golden run, each with what to do about it; [] if nothing.
     complete: the records are a whole golden run, so a golden stage missing is reported."""
     now = {"stages": measured(records), **(extra or {})}
-    runs = _golden_runs()
+    runs, here = _golden_runs(), machine_class()
     if os.environ.get("HJPURSUIT_UPDATE_GOLDEN"):
         GOLDEN.parent.mkdir(exist_ok=True)
-        old = runs.get(machine_class(), {"stages": {}})
-        runs[machine_class()] = {**old, **now, "stages": {**old["stages"], **now["stages"]}}
+        old = runs.get(here, {"stages": {}})
+        runs[here] = {**old, **now, "stages": {**old["stages"], **now["stages"]}}
         GOLDEN.write_text(json.dumps({"machines": runs}, indent=1, sort_keys=True) + "\n")
         return []
-    golden, unchecked = _golden_here(runs)
+    golden, unchecked = _golden_here(runs, here)
     problems, behind = [], []
     for n, m in now["stages"].items():
-        g = golden["stages"].get(n)
         if n in unchecked:
             continue
+        g = golden["stages"].get(n)
         if g is not None and g["version"] == m["version"]:
             if m["digest"] != g["digest"]:
                 problems.append(
@@ -150,7 +142,7 @@ def compare(records: dict, extra: dict | None = None, complete: bool = False) ->
         # A change recorded on another class: this class's run is stale below it, so what
         # it has and lacks (and the matrix made from those stages) says nothing.
         warnings.warn(
-            f"{GOLDEN.name}: the golden run of {machine_class()} is behind another class's on "
+            f"{GOLDEN.name}: the golden run of {here} is behind another class's on "
             f"{len(behind)} stages (not checked; refresh it on such a machine)",
             stacklevel=2,
         )
