@@ -159,8 +159,8 @@ def lagged_rows(shape, extent, horizon, accuracies, repeats, ref_repeats=1) -> l
 
 LAGGED_DEFAULT = """
 import json, resource, time
-from evaders.unicycle import EVADER_LIMITS, PURSUER_LIMITS
-from evaders.value_tube import GameSolveConfig, _solved
+from core.unicycle import EVADER_LIMITS, PURSUER_LIMITS
+from core.value_tube import GameSolveConfig, _solved
 from hjreach import LEGGED_TAU
 c = GameSolveConfig(accuracy={accuracy!r})
 t = time.perf_counter()

@@ -27,7 +27,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from benchmarks.report import RESULTS, machine, write_atomic
+from benchmarks.report import RESULTS, machine
+from core.atomic import write_text
 from learning.agents.learned import StudentPursuer, TeacherPursuer
 from learning.eval.evaluate import evaluate, summary
 from learning.training import curves
@@ -205,7 +206,7 @@ def main(argv=None) -> int:
         },
     }
     res["targets"] = met
-    write_atomic(args.results / "learning.json", json.dumps(res, indent=2) + "\n")
+    write_text(args.results / "learning.json", json.dumps(res, indent=2) + "\n")
     fmt = lambda v: "n/a" if v is None else f"{v:.2f}"  # noqa: E731
     md = [
         "# Learning benchmark",
@@ -237,7 +238,7 @@ def main(argv=None) -> int:
     md += ["", "## Targets", "", "| target | met |", "|---|---|"]
     md += [f"| {k} | {'yes' if v else 'no'} |" for k, v in met.items()]
     md += ["", *[x for tab in tables for x in (tab, "")]]
-    write_atomic(args.results / "learning.md", "\n".join(md))
+    write_text(args.results / "learning.md", "\n".join(md))
     print("\n".join(md))
     return 0
 

@@ -36,7 +36,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from benchmarks.report import RESULTS, machine, write_atomic
+from benchmarks.report import RESULTS, machine
+from core.atomic import save_figure, write_text
 from learning.agents.learned import TeacherPursuer
 from learning.training import loop
 from learning.training.teacher import TeacherConfig
@@ -449,8 +450,7 @@ def plot(runs: list[dict], path: Path, target: float) -> None:
         axes[1, 0].set_title("ablations: what differs, undone one at a time")
         axes[1, 1].set_xlim(0, 30)
         axes[1, 1].set_title("ablations, first 30 iterations")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path, dpi=110)
     plt.close(fig)
 
 
@@ -681,9 +681,9 @@ def _write(res: dict, args) -> int:
         lambda m: "[" + ", ".join(m.group(0)[1:-1].split()).replace(",,", ",") + "]",
         json.dumps(_rounded(res), indent=1),
     )
-    write_atomic(args.results / "ppo_peers.json", text + "\n")
+    write_text(args.results / "ppo_peers.json", text + "\n")
     plot(res["runs"], args.results / "ppo_peers.png", res["target"])
-    write_atomic(args.results / "ppo_peers.md", markdown(res))
+    write_text(args.results / "ppo_peers.md", markdown(res))
     return 0
 
 

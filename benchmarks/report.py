@@ -8,14 +8,9 @@ import platform
 import sys
 from pathlib import Path
 
+from core.atomic import write_text
+
 RESULTS = Path(__file__).resolve().parent.parent / "results" / "benchmarks"
-
-
-def write_atomic(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
 
 
 def cpu_info() -> dict[str, str]:
@@ -38,5 +33,5 @@ def machine() -> str:
 
 
 def write(name: str, rows: list[dict], markdown: str, out_dir: Path = RESULTS) -> None:
-    write_atomic(out_dir / f"{name}.json", json.dumps(rows, indent=2) + "\n")
-    write_atomic(out_dir / f"{name}.md", markdown)
+    write_text(out_dir / f"{name}.json", json.dumps(rows, indent=2) + "\n")
+    write_text(out_dir / f"{name}.md", markdown)

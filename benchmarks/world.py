@@ -30,7 +30,7 @@ import time
 import torch
 
 from benchmarks.report import machine, write
-from evaders.value_tube import in_grid
+from core.value_tube import in_grid
 from learning import agents
 from learning.world.env import PursuitEvasionEnv, WorldConfig
 from learning.world.sensing import SensingConfig

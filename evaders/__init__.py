@@ -7,14 +7,14 @@
 The interface (bind / reset / act / plan) is documented in evaders.base.
 """
 
+from core.registry import Registry, UnknownNameError
 from evaders.base import Evader, EvaderObs, PlannedEvader, ReactiveEvader, WorldSpec
-from evaders.checks import ConfigError
 from evaders.dubins import DubinsEvader
 from evaders.fov import FovEvader
 from evaders.game import GameEvader
 from evaders.marl import MarlEvader
 from evaders.random import RandomEvader
-from evaders.registry import EVADERS, Registry, UnknownNameError, make, names, register
+from evaders.registry import EVADERS, make, names, register
 from evaders.straight import StraightEvader
 
 register("random", RandomEvader)
@@ -26,7 +26,6 @@ register("game", GameEvader)
 
 __all__ = [
     "EVADERS",
-    "ConfigError",
     "DubinsEvader",
     "Evader",
     "EvaderObs",

@@ -28,8 +28,8 @@ from functools import cached_property
 import torch
 from torch import Tensor
 
-from evaders.unicycle import EVADER_LIMITS, PURSUER_LIMITS, UnicycleLimits, arc_step
-from evaders.unicycle import relative_state as _relative_state
+from core.unicycle import EVADER_LIMITS, PURSUER_LIMITS, UnicycleLimits, arc_step
+from core.unicycle import relative_state as _relative_state
 
 
 @dataclass(frozen=True)

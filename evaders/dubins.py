@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from core.checks import ConfigError, check_interval, check_number
 from evaders.base import PlannedEvader
-from evaders.checks import ConfigError, check_interval, check_number
 
 
 @dataclass(frozen=True)

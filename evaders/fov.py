@@ -15,9 +15,9 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from core.checks import check_number
+from core.unicycle import wrap_angle
 from evaders.base import EvaderObs, ReactiveEvader
-from evaders.checks import check_number
-from evaders.unicycle import wrap_angle
 
 
 @dataclass(frozen=True)

@@ -1,5 +1,5 @@
 """The zero-sum game evader (SPEC "game"): the HJI-optimal evader of hjreach's value tube
-(evaders.value_tube: solved over the world's horizon T and cached on disk). At time t the
+(core.value_tube: solved over the world's horizon T and cached on disk). At time t the
 evader plays argmax_ue min_up grad V . f at its relative state (the pursuer's frame, the
 game's state) with time-to-go T - t.
 
@@ -26,9 +26,9 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from core.unicycle import UnicycleLimits, wrap_angle
+from core.value_tube import GameSolveConfig, game_policy, in_grid
 from evaders.base import EvaderObs, ReactiveEvader, WorldSpec
-from evaders.unicycle import UnicycleLimits, wrap_angle
-from evaders.value_tube import GameSolveConfig, game_policy, in_grid
 
 
 def flee_radially(rel: Tensor, limits: UnicycleLimits, dt: float) -> Tensor:

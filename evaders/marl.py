@@ -5,26 +5,24 @@ FIFO of `buffer_steps` commands; the evader executes the command at the front. S
 `buffer_steps` commands are always known, and they are the plan a privileged teacher sees. After
 a reset the buffer is filled with the actor's first command.
 
-Checkpoints are one file holding the weights and the JSON config that built them, read with
-torch.load(weights_only=True): loading never executes pickled code. Training is done elsewhere
+Checkpoints are core.checkpoints' format (weights and the JSON config that built them, read
+without executing pickled code), of kind "marl-evader". Training is done elsewhere
 (learning/); this module only saves, loads and acts.
 """
 
 from __future__ import annotations
 
-import io
-import json
-import os
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import torch
 from torch import Tensor, nn
 
+from core import checkpoints
+from core.checks import ConfigError, check_choice, check_int
 from evaders.base import Evader, EvaderObs, WorldSpec
-from evaders.checks import ConfigError, check_choice, check_int
 
-FORMAT = "hjpursuit.marl-actor/1"
+KIND = "marl-evader"
 ACTIVATIONS = {"elu": nn.ELU, "tanh": nn.Tanh, "relu": nn.ReLU}
 
 
@@ -88,36 +86,19 @@ class MarlActorConfig:
         return torch.cat([FEATURES[f][0](obs) for f in self.features], -1)
 
 
-def save_actor(path: str | Path, actor: nn.Module, config: MarlActorConfig) -> None:
-    """Write weights + config to one file (temp name, then rename, so readers never see half)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    blob = {
-        "format": FORMAT,
-        "config": json.dumps(asdict(config)),
-        "state_dict": {k: v.detach().cpu().contiguous() for k, v in actor.state_dict().items()},
-    }
-    buf = io.BytesIO()  # saved in memory first: the bytes do not depend on a temporary name
-    torch.save(blob, buf)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    tmp.write_bytes(buf.getvalue())
-    tmp.replace(path)
+def save_actor(path: str | Path, actor: nn.Module, config: MarlActorConfig) -> Path:
+    """Weights + config in the one checkpoint format (core.checkpoints), kind "marl-evader"."""
+    state = {k: v.detach().cpu().contiguous() for k, v in actor.state_dict().items()}
+    return checkpoints.save(path, KIND, asdict(config), model=state)
 
 
 def load_actor(path: str | Path, device: str | torch.device = "cpu"):
     """Read a checkpoint written by save_actor -> (actor module in eval mode, config)."""
-    if not Path(path).is_file():
-        raise ConfigError(f"marl.checkpoint = {str(path)!r}: no such checkpoint file")
-    try:
-        blob = torch.load(Path(path), map_location=device, weights_only=True)
-    except Exception as e:  # truncated or foreign: say which file, not a pickle traceback
-        raise ConfigError(f"marl.checkpoint = {str(path)!r} is not readable: {e}") from None
-    if not isinstance(blob, dict) or blob.get("format") != FORMAT:
-        raise ConfigError(f"marl.checkpoint = {str(path)!r}: not a {FORMAT} checkpoint")
-    config = MarlActorConfig(**json.loads(blob["config"]))
-    actor = config.build().to(device)
-    actor.load_state_dict(blob["state_dict"], strict=True)
-    return actor.eval(), config
+    ck = checkpoints.load(path, KIND, field="marl.checkpoint")
+    config = MarlActorConfig(**ck["config"])
+    actor = config.build()
+    actor.load_state_dict(ck["model"], strict=True)
+    return actor.to(device).eval(), config
 
 
 class MarlEvader(Evader):

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
+from core.checks import ConfigError, check_choice, check_interval
 from evaders.base import Evader, EvaderObs, SamplePool, WorldSpec
-from evaders.checks import ConfigError, check_choice, check_interval
 
 
 @dataclass(frozen=True)

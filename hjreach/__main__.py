@@ -12,6 +12,7 @@ import time
 import numpy as np
 
 from hjreach import store
+from hjreach.atomic import save_figure
 from hjreach.dynamics import SYSTEMS, make_system, system_class
 from hjreach.grid import Grid
 from hjreach.plugins import path_of
@@ -210,7 +211,7 @@ def cmd_plot(args):
     fig.colorbar(im, ax=axes[0].tolist(), label="time to capture [s]")
     fig.suptitle(f"{ds.attrs['system']} {args.key}: time to capture; white: zero level sets")
     out = args.out or f"{args.key}.png"
-    fig.savefig(out, dpi=110)
+    save_figure(fig, out, dpi=110)
     print(out)
 
 

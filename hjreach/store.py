@@ -14,12 +14,12 @@ import os
 import re
 import sys
 import time
-import uuid
 from pathlib import Path
 
 import numpy as np
 import xarray as xr
 
+from hjreach.atomic import replacing
 from hjreach.solver import SolverSettings, solve, solve_config
 
 ENGINE = "h5netcdf"
@@ -66,13 +66,8 @@ def save(ds: xr.Dataset, directory=None) -> Path:
     ds = ds.copy()
     ds.attrs["key"] = key
     ds.attrs["content_hash"] = content_hash(ds)
-    tmp = out.with_name(f".{out.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
-    encoding = {"value": {"zlib": True, "complevel": 4}}
-    try:
-        ds.to_netcdf(tmp, engine=ENGINE, encoding=encoding)
-        os.replace(tmp, out)
-    finally:
-        tmp.unlink(missing_ok=True)
+    with replacing(out) as tmp:
+        ds.to_netcdf(tmp, engine=ENGINE, encoding={"value": {"zlib": True, "complevel": 4}})
     return out
 
 

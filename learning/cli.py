@@ -75,7 +75,7 @@ def run_training(ap, args, make_config, train, report=last_row) -> int:
     `report(history)` and the files written."""
     import torch
 
-    from evaders.checks import ConfigError
+    from core.checks import ConfigError
 
     try:
         if args.threads < 1:

@@ -18,7 +18,7 @@ import json
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 
-from evaders.checks import ConfigError
+from core.checks import ConfigError
 from learning.world.env import WorldConfig
 from learning.world.overrides import KALMAN_FIELDS, RUN_FIELDS, WORLD_FIELDS, check_overrides
 from learning.world.sensing import KalmanConfig

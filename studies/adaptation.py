@@ -23,6 +23,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from core.atomic import save_figure  # noqa: E402
 from learning.training import curves  # noqa: E402
 from studies import tables  # noqa: E402
 from studies.cli import finish, run_study  # noqa: E402
@@ -102,7 +103,7 @@ def plot(runs: dict[str, dict[int, list[dict]]], path: Path) -> None:
         ax.grid(alpha=0.3)
     grid[0, 0].legend(fontsize=8)
     fig.suptitle(f"Partial-observation students finetuned against the {NEW_EVADER} evader")
-    fig.savefig(path, dpi=130)
+    save_figure(fig, path, dpi=130)
     plt.close(fig)
 
 

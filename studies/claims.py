@@ -31,7 +31,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 
-from evaders.checks import ConfigError  # noqa: E402
+from core.atomic import save_figure
+from core.checks import ConfigError  # noqa: E402
 from learning.cli import OneLineParser  # noqa: E402
 from learning.eval.evaluate import write_netcdf  # noqa: E402
 from learning.variants import VARIANTS, variant  # noqa: E402
@@ -208,7 +209,7 @@ def plot(ds: xr.Dataset, path: Path) -> None:
     for ax in list(axes.flat)[len(ids) :]:
         ax.set_visible(False)
     fig.suptitle("Claims by world variant (green: holds, orange: partly, red: no)", fontsize=10)
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 

@@ -3,13 +3,13 @@ with its timing line, and the command.txt of its results folder."""
 
 from __future__ import annotations
 
-import os
 import shlex
 import sys
 import time
 from pathlib import Path
 
-from evaders.checks import ConfigError
+from core.atomic import write_text
+from core.checks import ConfigError
 from learning.cli import OneLineParser
 from learning.variants import VARIANTS, variant
 from learning.world.overrides import world_overrides
@@ -121,9 +121,7 @@ def run_study(prog: str, doc: str, out: str, argv, build):
 def finish(out: Path, prog: str, argv, lines: list[str], name: str = "summary.md") -> int:
     """Write the lines to out/name and command.txt, print them; exit code 0."""
     text = "\n".join(lines)
-    tmp = out / f".{name}.{os.getpid()}.tmp"
-    tmp.write_text(text)
-    os.replace(tmp, out / name)
+    write_text(out / name, text)
     write_command(out, prog, argv)
     print(text)
     return 0
@@ -131,4 +129,4 @@ def finish(out: Path, prog: str, argv, lines: list[str], name: str = "summary.md
 
 def write_command(out: Path, prog: str, argv) -> None:
     """command.txt: the exact command that made a results folder."""
-    (out / "command.txt").write_text(" ".join([prog, *map(shlex.quote, argv)]) + "\n")
+    write_text(out / "command.txt", " ".join([prog, *map(shlex.quote, argv)]) + "\n")

@@ -29,9 +29,9 @@ import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 
 import hjreach  # noqa: E402
-from benchmarks.report import write_atomic  # noqa: E402
-from evaders.checks import ConfigError  # noqa: E402
-from evaders.value_tube import make_game  # noqa: E402
+from core.atomic import save_figure, write_text  # noqa: E402
+from core.checks import ConfigError  # noqa: E402
+from core.value_tube import make_game  # noqa: E402
 from hjreach import store  # noqa: E402
 from hjreach.solver import DISSIPATIONS  # noqa: E402
 from learning.cli import OneLineParser  # noqa: E402
@@ -143,10 +143,8 @@ def figure(ds, path: Path) -> None:
     ax.set_title(f"lagged game, tau = {ds.attrs['tau']} s, pursuer at rest")
     ax.legend()
     fig.tight_layout()
-    tmp = path.with_suffix(".tmp.png")
-    fig.savefig(tmp, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
-    tmp.replace(path)
 
 
 def main(argv=None) -> int:
@@ -178,7 +176,7 @@ def main(argv=None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     write_netcdf(ds, out / "times.nc")
     figure(ds, out / "convergence.png")
-    write_atomic(out / "README.md", markdown(ds, rows, " ".join([PROG, *argv])))
+    write_text(out / "README.md", markdown(ds, rows, " ".join([PROG, *argv])))
     write_command(out, PROG, argv)
     print((out / "README.md").read_text())
     return 0

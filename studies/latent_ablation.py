@@ -30,8 +30,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 
-from evaders.checks import ConfigError  # noqa: E402
-from learning import checkpoints  # noqa: E402
+from core import checkpoints  # noqa: E402
+from core.atomic import save_figure, write_text  # noqa: E402
+from core.checks import ConfigError  # noqa: E402
 from learning.cli import OneLineParser  # noqa: E402
 from learning.eval.evaluate import summary, write_netcdf  # noqa: E402
 from learning.eval.replay import draw_snapshot, episode  # noqa: E402
@@ -327,8 +328,8 @@ def main(argv=None) -> int:
         summary(ds),
     ]
     text = "\n".join(lines) + "\n"
-    (out / "claims.md").write_text(text)
-    (out / "claims.json").write_text(json.dumps(m, indent=2) + "\n")
+    write_text(out / "claims.md", text)
+    write_text(out / "claims.json", json.dumps(m, indent=2) + "\n")
     print(text)
     write_command(out, PROG, argv)
     return 0
@@ -353,7 +354,7 @@ def _trajectories(ds, pursuers, path):
         ax.set_aspect("equal")
         ax.grid(alpha=0.3)
     np.atleast_1d(axes)[0].legend(fontsize=8)
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
 
 

@@ -41,6 +41,8 @@ from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from core.atomic import write_text
+
 FORMAT = "hjpursuit.stage/1"
 
 
@@ -213,9 +215,7 @@ def execute(run: str, config: dict, out: str, inputs: dict, threads: int) -> dic
         "wall_s": time.perf_counter() - t0,
         "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
     }
-    tmp = path / f".stage.json.{os.getpid()}.tmp"
-    tmp.write_text(json.dumps(record, indent=2, default=str) + "\n")
-    os.replace(tmp, path / "stage.json")
+    write_text(path / "stage.json", json.dumps(record, indent=2, default=str) + "\n")
     return record
 
 

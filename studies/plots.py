@@ -21,6 +21,8 @@ import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 from matplotlib.colors import Normalize  # noqa: E402
 
+from core.atomic import save_figure
+
 
 def _pursuer_glyph(ax, fov: float | None, reach: float) -> None:
     if fov is not None and fov < 2 * math.pi:
@@ -106,7 +108,5 @@ def capture_heatmaps(
     handles = [plt.Line2D([], [], marker="x", color="0.5", ls="", label="not captured")]
     fig.legend(handles=handles, loc="lower right", fontsize=8, frameon=False)
     if path is not None:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fig.savefig(path, dpi=dpi)
+        save_figure(fig, path, dpi=dpi)
     return fig

@@ -3,14 +3,14 @@
 
 Each names the learning preset of every trained component (learning/presets.py) and its
 overrides, the seeds, the evaluation ICs and the game's value-tube solve parameters
-(evaders.value_tube.GameSolveConfig; no shape = the default 101 x 101 x 64 tube). The game's
+(core.value_tube.GameSolveConfig; no shape = the default 101 x 101 x 64 tube). The game's
 policy backend is named rather than left to its default: the fused and JAX kernels agree only to
 round-off, so the stage keys must change with it.
 """
 
 from __future__ import annotations
 
-from evaders.checks import ConfigError
+from core.checks import ConfigError
 
 GAME = dict(backend="fused")
 SMOKE_GAME = dict(GAME, shape=[31, 31, 16], extent=10.0, accuracy="low", save_every=1.0)

@@ -48,7 +48,7 @@ def _evader_params(evader: str, config: dict, inputs: dict) -> dict:
 def tube(config: dict, out: Path, inputs: dict) -> dict:
     """Solve (or find in hjreach's cache) the value tube every game agent reads, before the
     stages that need it run in parallel and would each solve it."""
-    from evaders.value_tube import GameSolveConfig, game_policy
+    from core.value_tube import GameSolveConfig, game_policy
     from hjreach import store
 
     world = _world(False, config)

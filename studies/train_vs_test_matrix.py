@@ -29,6 +29,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import xarray as xr  # noqa: E402
 
+from core.atomic import save_figure  # noqa: E402
 from learning.eval.evaluate import write_netcdf  # noqa: E402
 from studies import collect, tables  # noqa: E402
 from studies.cli import finish, run_study  # noqa: E402
@@ -81,7 +82,7 @@ def matrix_plot(rows: list[dict], pursuers, evaders, path: Path, horizon: float)
         ax.set_title(title)
         fig.colorbar(im, ax=ax, shrink=0.8)
     axes[0].set_ylabel("pursuer (trained against)")
-    fig.savefig(path, dpi=130)
+    save_figure(fig, path, dpi=130)
     plt.close(fig)
 
 

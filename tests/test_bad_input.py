@@ -17,8 +17,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 import hjreach.__main__ as hjreach_cli
-from evaders.checks import ConfigError
-from evaders.value_tube import GameSolveConfig
+from core.checks import ConfigError
+from core.value_tube import GameSolveConfig
 from learning.agents.networks import NetConfig, StudentNetConfig
 from learning.eval import evaluate, replay
 from learning.training import direct_ppo, finetune, marl, student, teacher

@@ -8,8 +8,9 @@ import sys
 import pytest
 import torch
 
-from evaders.checks import ConfigError
-from learning import agents, checkpoints
+from core import checkpoints
+from core.checks import ConfigError
+from learning import agents
 from learning.eval.evaluate import evaluate
 from learning.training.finetune import FinetuneConfig, finetune
 from learning.training.marl import MarlConfig, MarlRun

@@ -1,9 +1,13 @@
 """The MARL evader: checkpoint round trip without pickled code, and its command buffer."""
 
+import json
+from dataclasses import asdict
+
 import pytest
 import torch
 
-from evaders.checks import ConfigError
+from core import checkpoints
+from core.checks import ConfigError
 from evaders.marl import MarlActorConfig, MarlEvader, load_actor, save_actor
 from learning.world.env import PursuitEvasionEnv, WorldConfig
 
@@ -22,7 +26,7 @@ def test_checkpoint_round_trip(tmp_path):
     assert cfg2 == cfg
     x = torch.randn(10, cfg.obs_dim)
     torch.testing.assert_close(loaded(x), actor(x))
-    assert not list(tmp_path.glob("**/*.tmp"))
+    assert not list(tmp_path.glob("**/.*.tmp*"))
 
 
 class Payload:
@@ -34,11 +38,33 @@ def test_loading_refuses_pickled_objects(tmp_path):
     actor, cfg = small_actor()
     path = tmp_path / "evil.pt"
     torch.save({"format": "hjpursuit.marl-actor/1", "config": "{}", "x": Payload()}, path)
-    with pytest.raises(ConfigError, match="evil.pt' is not readable: Weights only load failed"):
+    with pytest.raises(ConfigError, match="evil.pt' is not a readable checkpoint: Weights only"):
         load_actor(path)
     torch.save({"format": "something-else"}, tmp_path / "other.pt")
-    with pytest.raises(ValueError, match="not a hjpursuit.marl-actor/1 checkpoint"):
+    with pytest.raises(ValueError, match="not a hjpursuit-checkpoint/1 file"):
         load_actor(tmp_path / "other.pt")
+    checkpoints.save(tmp_path / "teacher.pt", "teacher", {})
+    with pytest.raises(ValueError, match="holds a 'teacher' checkpoint, expected 'marl-evader'"):
+        load_actor(tmp_path / "teacher.pt")
+
+
+def test_the_marl_evaders_file_of_before_the_one_format_still_loads(tmp_path):
+    """evader.pt as the MARL stage wrote it before it shared core.checkpoints' format: a cache
+    made then still serves every stage that meets the MARL evader."""
+    actor, cfg = small_actor()
+    state = {k: v.contiguous() for k, v in actor.state_dict().items()}
+    old = {
+        "format": "hjpursuit.marl-actor/1",
+        "config": json.dumps(asdict(cfg)),
+        "state_dict": state,
+    }
+    torch.save(old, tmp_path / "evader.pt")
+    loaded, cfg2 = load_actor(tmp_path / "evader.pt")
+    assert cfg2 == cfg
+    x = torch.randn(7, cfg.obs_dim)
+    torch.testing.assert_close(loaded(x), actor(x), rtol=0, atol=0)
+    new = checkpoints.load(save_actor(tmp_path / "new.pt", actor, cfg), "marl-evader")
+    assert new["config"] == json.loads(old["config"]) and new["model"].keys() == state.keys()
 
 
 def test_bad_actor_config():

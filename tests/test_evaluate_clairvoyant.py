@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 import torch
 
-from evaders.unicycle import arc_step
+from core.unicycle import arc_step
 from learning.eval.clairvoyant import ClairvoyantSolver, evader_path
 from learning.eval.evaluate import evaluate
 

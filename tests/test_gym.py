@@ -14,7 +14,7 @@ from gymnasium.utils.env_checker import check_env  # noqa: E402
 from pettingzoo.test import parallel_api_test  # noqa: E402
 
 import learning.gym as lg  # noqa: E402
-from evaders.unicycle import relative_state  # noqa: E402
+from core.unicycle import relative_state  # noqa: E402
 from learning.world.env import PursuitEvasionEnv, WorldConfig  # noqa: E402
 from learning.world.features import rel_features  # noqa: E402
 

@@ -76,7 +76,7 @@ def test_concurrent_writers_leave_one_intact_file(cache, tmp_path):
         assert p.exitcode == 0
     assert loads > 0
     np.testing.assert_array_equal(store.load(key, cache)["value"].values, ds["value"].values)
-    assert not list(cache.glob(".*.tmp"))
+    assert not list(cache.glob(".*.tmp*"))
 
 
 def test_cli_solve_ls_show_plot_rm_verify(cache, tmp_path, capsys):

@@ -1,5 +1,7 @@
 """The package's imports form no cycle, function-level imports included, and the layers import
-only downward: hjreach -> evaders -> learning (world -> agents -> training, eval) -> studies.
+only downward: hjreach -> core -> evaders -> learning (world -> agents -> training, eval) ->
+studies, with benchmarks beside studies (neither imports the other). Every ordered pair of
+top-level packages has its rule: ALLOWED says which a package may import, all others it may not.
 
 Every module is parsed (not imported): an `import a.b` or `from a.b import c` anywhere in a file,
 at module level or inside a function, is an edge to a.b, and to a.b.c where that is a module.
@@ -13,7 +15,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("hjreach", "evaders", "learning", "studies", "benchmarks")
+PACKAGES = ("hjreach", "core", "evaders", "learning", "studies", "benchmarks")
 
 
 def module_name(path: Path) -> str:
@@ -96,25 +98,53 @@ def test_no_import_cycle_anywhere():
     assert cycle is None, "import cycle: " + " -> ".join(cycle)
 
 
-# (importer prefix, prefixes it must never import)
+# what each top-level package may import; every other package is forbidden to it
+ALLOWED = {
+    "hjreach": set(),
+    "core": {"hjreach"},
+    "evaders": {"hjreach", "core"},
+    "learning": {"hjreach", "core", "evaders"},
+    "studies": {"hjreach", "core", "evaders", "learning"},
+    "benchmarks": {"hjreach", "core", "evaders", "learning"},
+}
+# (importer prefix, prefixes it must never import) within learning
 LAYERS = [
-    ("hjreach", ("evaders", "learning", "studies", "benchmarks")),
-    ("evaders", ("learning", "studies", "benchmarks")),
-    ("learning", ("studies", "benchmarks")),
     ("learning.world", ("learning.agents", "learning.training", "learning.eval")),
     ("learning.agents", ("learning.training", "learning.eval")),
     ("learning.training", ("learning.eval",)),
     ("learning.eval", ("learning.training",)),
 ]
+LAYERS += [(a, tuple(sorted(set(PACKAGES) - ALLOWED[a] - {a}))) for a in PACKAGES]
+
+
+def test_every_pair_of_top_level_packages_has_a_rule():
+    assert set(ALLOWED) == set(PACKAGES)
+    for a in PACKAGES:
+        forbidden = dict(LAYERS)[a]
+        assert set(forbidden) | ALLOWED[a] | {a} == set(PACKAGES)
+        assert not set(forbidden) & ALLOWED[a]
+    assert "benchmarks" in dict(LAYERS)["studies"] and "studies" in dict(LAYERS)["benchmarks"]
+
+
+def test_the_rules_find_an_upward_import():
+    edges = {"core.atomic": {"evaders.base"}, "studies.x": {"benchmarks.report"}}
+    assert violations(edges, "core", dict(LAYERS)["core"]) == ["core.atomic -> evaders.base"]
+    assert violations(edges, "studies", dict(LAYERS)["studies"]) == [
+        "studies.x -> benchmarks.report"
+    ]
+
+
+def violations(edges, importer, forbidden) -> list[str]:
+    return [
+        f"{a} -> {b}"
+        for a, targets in edges.items()
+        if a == importer or a.startswith(importer + ".")
+        for b in sorted(targets)
+        if any(b == f or b.startswith(f + ".") for f in forbidden)
+    ]
 
 
 @pytest.mark.parametrize(("importer", "forbidden"), LAYERS)
 def test_imports_flow_one_way(importer, forbidden):
-    bad = [
-        f"{a} -> {b}"
-        for a, targets in graph().items()
-        if a == importer or a.startswith(importer + ".")
-        for b in targets
-        if any(b == f or b.startswith(f + ".") for f in forbidden)
-    ]
+    bad = violations(graph(), importer, forbidden)
     assert not bad, bad

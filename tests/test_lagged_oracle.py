@@ -1,6 +1,6 @@
 """studies.lagged_oracle: the lagged game's time to capture falls as its velocity axes are refined
 under the global dissipation, and the local-local one, lower, hardly moves: the reason the lagged
-world's HJI oracle reads the local-local solve (evaders.value_tube.GameSolveConfig)."""
+world's HJI oracle reads the local-local solve (core.value_tube.GameSolveConfig)."""
 
 from __future__ import annotations
 

@@ -8,8 +8,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from evaders.unicycle import UnicycleLimits
-from evaders.value_tube import GameSolveConfig, game_policy
+from core.unicycle import UnicycleLimits
+from core.value_tube import GameSolveConfig, game_policy
 from learning import agents
 from learning.eval.evaluate import evaluate
 from learning.world.env import WorldConfig

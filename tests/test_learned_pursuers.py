@@ -9,7 +9,7 @@ import pytest
 import torch
 import xarray as xr
 
-from evaders.checks import ConfigError
+from core.checks import ConfigError
 from learning import agents
 from learning.agents.learned import StudentPursuer
 from learning.eval.evaluate import evaluate, main

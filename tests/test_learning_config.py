@@ -3,8 +3,8 @@
 import pytest
 import torch
 
-from evaders.checks import ConfigError
-from learning import checkpoints
+from core import checkpoints
+from core.checks import ConfigError
 from learning.training.student import StudentConfig
 from learning.training.student import main as student_main
 from learning.training.teacher import TeacherConfig

@@ -7,8 +7,9 @@ import numpy as np
 import pytest
 import torch
 
-from evaders.checks import ConfigError
-from learning import agents, checkpoints
+from core import checkpoints
+from core.checks import ConfigError
+from learning import agents
 from learning.agents.learned import DirectPPOPursuer
 from learning.eval.evaluate import evaluate
 from learning.training.direct_ppo import DirectPPOConfig

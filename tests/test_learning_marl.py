@@ -9,9 +9,9 @@ import pytest
 import torch
 
 import evaders
+from core import checkpoints
+from core.checks import ConfigError
 from evaders.base import Evader
-from evaders.checks import ConfigError
-from learning import checkpoints
 from learning.agents.learned import TeacherPursuer
 from learning.eval.evaluate import evaluate
 from learning.training.marl import MarlConfig, evader_reward, main, train

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from learning import checkpoints
+from core import checkpoints
 from learning.training.student import StudentConfig
 from learning.training.student import train as train_student
 from learning.training.teacher import TeacherConfig
@@ -33,7 +33,7 @@ def test_teacher_resume_equals_uninterrupted(tmp_path, arch):
         [[r[k] for k in keys] for r in full["history"]],
         [[r[k] for k in keys] for r in resumed["history"]],
     )
-    assert not list((tmp_path / "cut").glob("*.tmp"))
+    assert not list((tmp_path / "cut").glob(".*.tmp*"))
 
 
 def test_different_seeds_give_different_runs(tmp_path):

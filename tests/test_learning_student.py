@@ -3,7 +3,7 @@
 import pytest
 import torch
 
-from evaders.checks import ConfigError
+from core.checks import ConfigError
 from learning import agents
 from learning.agents import networks
 from learning.agents.learned import StudentPursuer

@@ -7,7 +7,7 @@ import math
 import pytest
 import torch
 
-from evaders.checks import ConfigError
+from core.checks import ConfigError
 from learning.training.student import StudentConfig
 from learning.training.teacher import TeacherConfig
 from learning.variants import (

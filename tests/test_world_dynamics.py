@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import torch
 
-from evaders.unicycle import arc_step, relative_state, rollout, to_global, wrap_angle
+from core.unicycle import arc_step, relative_state, rollout, to_global, wrap_angle
 from learning.world.env import PursuitEvasionEnv, WorldConfig
 
 

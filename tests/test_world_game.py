@@ -13,8 +13,8 @@ import pytest
 import torch
 
 import evaders
+from core.value_tube import GameSolveConfig, game_policy, in_grid
 from evaders.base import EvaderObs
-from evaders.value_tube import GameSolveConfig, game_policy, in_grid
 from learning import agents
 from learning.eval.evaluate import evaluate
 from learning.world.env import PursuitEvasionEnv, WorldConfig

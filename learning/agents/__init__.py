@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from evaders.registry import Registry
+from core.registry import Registry
 from learning.agents.base import Pursuer
 from learning.agents.game import GamePursuer
 from learning.agents.learned import DirectPPOPursuer, StudentPursuer, TeacherPursuer

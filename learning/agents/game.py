@@ -5,15 +5,15 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from evaders.checks import check_choice
-from evaders.value_tube import GameSolveConfig, game_policy, in_grid
+from core.checks import check_choice
+from core.value_tube import GameSolveConfig, game_policy, in_grid
 from learning.agents.base import Pursuer
 from learning.agents.scripted import PurePursuit
 
 
 class GamePursuer(Pursuer):
     """The HJI-optimal pursuer, argmin_up max_ue grad V . f, of the same cached value tube as
-    the game evader (evaders.value_tube), with time-to-go T - t. Off the grid it falls back to pure
+    the game evader (core.value_tube), with time-to-go T - t. Off the grid it falls back to pure
     pursuit. On the estimate it plays the game as if the Kalman mean were the truth. In a world
     whose pursuer lags (lag_tau > 0) it plays the 5-D lagged game, knowing its own velocity."""
 

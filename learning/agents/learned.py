@@ -12,7 +12,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from learning import checkpoints
+from core import checkpoints
 from learning.agents.base import Pursuer
 from learning.agents.networks import (
     ActorCritic,

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor, nn
 
-from evaders.checks import ConfigError, check_choice, check_int, check_number
+from core.checks import ConfigError, check_choice, check_int, check_number
 from learning.world.features import ANGLES, REL_DIM, VAR_DIM
 
 ARCHS = ("lookahead", "reactive", "lookback")

@@ -6,7 +6,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from evaders.checks import check_choice, check_int, check_number
+from core.checks import check_choice, check_int, check_number
 from learning.agents.base import Pursuer
 
 

@@ -18,7 +18,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor, nn
 
-from learning import checkpoints
+from core import checkpoints
 from learning.agents.learned import camera_of, memory_reset_of, student_net, world_of
 from learning.agents.networks import Student
 from learning.world.env import WorldConfig

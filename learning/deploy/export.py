@@ -21,7 +21,8 @@ from pathlib import Path
 import torch
 from torch import Tensor
 
-from learning import checkpoints
+from core import checkpoints
+from core.atomic import replacing
 from learning.agents.learned import (
     camera_of,
     config_field,
@@ -70,9 +71,7 @@ def export(checkpoint, fmt: str, out) -> Path:
     model = StudentStep(student_net(ck, where), world)
     meta = json.dumps(metadata(ck, where, world))
     args = example_inputs(model.student)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp")
-    with torch.no_grad():
+    with torch.no_grad(), replacing(out) as tmp:
         if fmt == "torchscript":
             traced = torch.jit.trace(model, args)
             torch.jit.save(traced, str(tmp), _extra_files={"hjpursuit.json": meta})
@@ -85,7 +84,6 @@ def export(checkpoint, fmt: str, out) -> Path:
             entry = proto.metadata_props.add()
             entry.key, entry.value = "hjpursuit", meta
             onnx.save(proto, str(tmp))
-    tmp.replace(out)
     return out
 
 

@@ -13,10 +13,10 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 import sys
 from pathlib import Path
 
+from core.atomic import replacing
 from learning.cli import OneLineParser
 
 COLUMNS = ("time", "detected", "px", "py", "theta")
@@ -73,13 +73,10 @@ def main(argv=None) -> int:
         initial = rows[0][1]  # the first detection is the best prior there is
     ctl.reset(initial=initial)
     out = [(t, *ctl.step(det)) for t, det in rows]
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = args.out.with_name(f".{args.out.name}.{os.getpid()}.tmp")
-    with open(tmp, "w", newline="") as f:
+    with replacing(args.out) as tmp, open(tmp, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(("time", "v", "w"))
         w.writerows((f"{t:g}", f"{v:.7g}", f"{om:.7g}") for t, v, om in out)
-    os.replace(tmp, args.out)
     print(f"wrote {args.out} ({len(out)} steps)")
     return 0
 

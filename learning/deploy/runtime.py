@@ -21,7 +21,7 @@ F = np.float32
 
 
 def wrap(a):
-    """To [-pi, pi), as evaders.unicycle.wrap_angle."""
+    """To [-pi, pi), as core.unicycle.wrap_angle."""
     pi, two = F(math.pi), F(2 * math.pi)
     r = (a - two * np.floor((a + pi) * (F(1.0) / two))).astype(F)
     return np.clip(r, -pi, np.nextafter(pi, F(0)))

@@ -23,8 +23,8 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from evaders.checks import check_int, check_number
-from evaders.unicycle import PURSUER_LIMITS, UnicycleLimits
+from core.checks import check_int, check_number
+from core.unicycle import PURSUER_LIMITS, UnicycleLimits
 
 
 @dataclass(frozen=True)

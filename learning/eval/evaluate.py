@@ -23,8 +23,9 @@ import torch
 import xarray as xr
 
 import evaders as evaders_pkg
-from evaders.checks import ConfigError
-from evaders.value_tube import GameSolveConfig, game_policy, in_grid
+from core.atomic import replacing
+from core.checks import ConfigError
+from core.value_tube import GameSolveConfig, game_policy, in_grid
 from learning import agents
 from learning.cli import OneLineParser
 from learning.eval.clairvoyant import ClairvoyantSolver
@@ -259,18 +260,10 @@ def _progress(total, enabled):
 
 
 def write_netcdf(ds: xr.Dataset, path: str | os.PathLike) -> Path:
-    """Write atomically: a temporary file in the same folder, then os.replace."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     encoding = {name: {"zlib": True, "complevel": 4} for name in ds.data_vars}
-    try:
+    with replacing(path) as tmp:
         ds.to_netcdf(tmp, engine="h5netcdf", encoding=encoding)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-    return path
+    return Path(path)
 
 
 def _mean(a) -> float:

@@ -23,6 +23,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Ellipse, Wedge  # noqa: E402
 
+from core.atomic import save_figure
 from learning.cli import OneLineParser  # noqa: E402
 from learning.eval.evaluate import _param, evaluate  # noqa: E402
 
@@ -202,7 +203,7 @@ def draw_png(ep, path, every_s=2.0, dpi=150):
     _limits(ax, ep)
     _legend(ax, ep)
     ax.set_title(_title(ep), fontsize=10)
-    fig.savefig(path, dpi=dpi)
+    save_figure(fig, path, dpi=dpi)
     plt.close(fig)
 
 
@@ -221,7 +222,7 @@ def draw_gif(ep, path, fps=10, dpi=90):
             _legend(ax, ep)
 
     anim = FuncAnimation(fig, update, frames=ep["last"] + 1)
-    anim.save(path, writer=PillowWriter(fps=fps), dpi=dpi)
+    save_figure(anim, path, writer=PillowWriter(fps=fps), dpi=dpi)
     plt.close(fig)
 
 

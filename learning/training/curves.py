@@ -15,6 +15,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
+from core.atomic import replacing, save_figure  # noqa: E402
+
 
 def write_csv(rows: Sequence[dict], path: str | os.PathLike) -> Path:
     path = Path(path)
@@ -22,12 +24,10 @@ def write_csv(rows: Sequence[dict], path: str | os.PathLike) -> Path:
     keys: list[str] = []
     for r in rows:
         keys += [k for k in r if k not in keys]
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    with open(tmp, "w", newline="") as f:
+    with replacing(path) as tmp, open(tmp, "w", newline="") as f:
         w = csv.DictWriter(f, keys)
         w.writeheader()
         w.writerows(rows)
-    os.replace(tmp, path)
     return path
 
 
@@ -70,9 +70,7 @@ def plot_curves(
         labelled[0].legend(fontsize=8)
     for ax in axes.flat:
         ax.grid(alpha=0.3)
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
+    save_figure(fig, path, dpi=120)
     plt.close(fig)
     return path
 

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import torch
 
-from evaders.checks import ConfigError, check_choice, check_number
+from core.checks import ConfigError, check_choice, check_number
 from evaders.registry import check_evader
 from learning.agents.learned import DirectPPOPursuer
 from learning.agents.networks import DIRECT_ARCHS, NetConfig, direct_actor_critic

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import torch
 
-from evaders.checks import ConfigError, check_choice, check_int, check_number
+from core.checks import ConfigError, check_choice, check_int, check_number
 from evaders.registry import check_evader
 from learning.agents.networks import Student
 from learning.cli import training_cli

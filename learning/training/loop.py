@@ -30,9 +30,9 @@ import torch
 from torch import Tensor
 
 import evaders as evaders_pkg
+from core import checkpoints
+from core.checks import ConfigError
 from evaders.base import Evader
-from evaders.checks import ConfigError
-from learning import checkpoints
 from learning.training import curves
 from learning.world.episodes import capture_stats, initial_conditions, run_episodes
 

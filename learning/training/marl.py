@@ -36,10 +36,10 @@ from pathlib import Path
 import torch
 from torch import Tensor, nn
 
+from core.checks import ConfigError, check_int, check_number
+from core.registry import no_imports
 from evaders.base import EvaderObs, WorldSpec
-from evaders.checks import ConfigError, check_int, check_number
 from evaders.marl import MarlActorConfig, MarlEvader, save_actor
-from evaders.registry import no_imports
 from learning.agents.learned import TeacherPursuer
 from learning.agents.networks import EmpiricalNormalization, mlp
 from learning.cli import training_cli

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from evaders.checks import check_bool, check_choice, check_int, check_number
+from core.checks import check_bool, check_choice, check_int, check_number
 from learning.agents.networks import ActorCritic
 from learning.training.storage import RolloutStorage
 

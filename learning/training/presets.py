@@ -11,9 +11,9 @@ from dataclasses import dataclass
 
 import torch
 
-from evaders.checks import ConfigError, check_int, check_number
-from evaders.registry import no_imports
-from learning.checkpoints import relocate
+from core.checkpoints import relocate
+from core.checks import ConfigError, check_int, check_number
+from core.registry import no_imports
 from learning.world.env import WorldConfig
 from learning.world.overrides import KALMAN_FIELDS, WORLD_FIELDS, check_overrides
 from learning.world.sensing import SensingConfig, camera
@@ -118,7 +118,7 @@ class PresetConfig:
     @classmethod
     def from_dict(cls, d: dict, checkpoint=None):
         """The config saved in a checkpoint file, made usable here: imports nothing it names
-        (evaders.registry.no_imports), runs on the CPU where it was trained on a GPU this
+        (core.registry.no_imports), runs on the CPU where it was trained on a GPU this
         machine lacks, and finds the checkpoints it points to again after a studies cache
         moved (checkpoints.relocate, relative to the file `checkpoint`)."""
         d = dict(d)

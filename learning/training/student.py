@@ -26,9 +26,10 @@ from pathlib import Path
 import torch
 from torch import Tensor
 
-from evaders.checks import ConfigError, check_choice, check_int, check_number
-from evaders.registry import check_evader, imports_allowed
-from learning import checkpoints
+from core import checkpoints
+from core.checks import ConfigError, check_choice, check_int, check_number
+from core.registry import imports_allowed
+from evaders.registry import check_evader
 from learning.agents.game import GamePursuer
 from learning.agents.learned import StudentPursuer, TeacherPursuer, student_net
 from learning.agents.networks import Student, StudentNetConfig

@@ -15,9 +15,9 @@ from pathlib import Path
 
 import torch
 
-from evaders.checks import ConfigError, check_choice, check_int, check_number
+from core import checkpoints
+from core.checks import ConfigError, check_choice, check_int, check_number
 from evaders.registry import check_evader
-from learning import checkpoints
 from learning.agents.learned import TeacherPursuer, teacher_policy
 from learning.agents.networks import ARCHS, ActorCritic, NetConfig
 from learning.cli import training_cli

@@ -25,15 +25,15 @@ import torch
 from torch import Tensor
 
 import evaders as evaders_pkg
-from evaders.base import Evader, EvaderObs, SamplePool, WorldSpec, as_indices
-from evaders.checks import ConfigError, check_choice, check_int, check_interval, check_number
-from evaders.unicycle import (
+from core.checks import ConfigError, check_choice, check_int, check_interval, check_number
+from core.unicycle import (
     EVADER_LIMITS,
     PURSUER_LIMITS,
     UnicycleLimits,
     wrap_angle,
     wrap_angle_,
 )
+from evaders.base import Evader, EvaderObs, SamplePool, WorldSpec, as_indices
 from learning.world.sensing import Detector, KalmanFilter, SensingConfig
 
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
@@ -429,7 +429,7 @@ class PursuitEvasionEnv:
             up.mul_(live)
 
     def _integrate(self, dt: float) -> None:
-        """Exact arc step of dt for both agents in place (see evaders.unicycle.arc_step)."""
+        """Exact arc step of dt for both agents in place (see core.unicycle.arc_step)."""
         h, chord, mid, trig = self._scratch
         torch.mul(self._w, 0.5 * dt, out=h)
         torch.sin(h, out=chord).div_(h).nan_to_num_(nan=1.0)  # sinc; 0/0 only at w = 0

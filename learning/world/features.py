@@ -10,7 +10,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from evaders.unicycle import UnicycleLimits
+from core.unicycle import UnicycleLimits
 
 POS_SCALE = 5.0  # [m] spawns are 2-6 m away
 REL_DIM = 4  # px, py, sin, cos

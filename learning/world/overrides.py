@@ -7,7 +7,7 @@ import json
 from collections.abc import Iterable, Mapping
 from dataclasses import fields
 
-from evaders.checks import ConfigError
+from core.checks import ConfigError
 from learning.world.env import WorldConfig
 from learning.world.sensing import KalmanConfig
 

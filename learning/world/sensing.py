@@ -29,8 +29,8 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from evaders.checks import ConfigError, check_choice, check_number
-from evaders.unicycle import wrap_angle_
+from core.checks import ConfigError, check_choice, check_number
+from core.unicycle import wrap_angle_
 
 
 def _check_triple(owner: str, field: str, value, lo: float, lo_open: bool) -> tuple:

@@ -16,8 +16,8 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 from torch import Tensor
 
-from evaders.checks import ConfigError, check_choice, check_int, check_number
-from evaders.unicycle import UnicycleLimits
+from core.checks import ConfigError, check_choice, check_int, check_number
+from core.unicycle import UnicycleLimits
 
 ACCURACIES = ("low", "medium", "high", "very_high")
 

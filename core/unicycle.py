@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from evaders.checks import check_interval
+from core.checks import check_interval
 
 PI = math.pi
 TWO_PI = 2.0 * math.pi

@@ -15,9 +15,12 @@ from typing import Any
 
 import torch
 
-from evaders.checks import ConfigError
+from core.atomic import write_bytes
+from core.checks import ConfigError
 
 FORMAT = "hjpursuit-checkpoint/1"
+# the MARL evader's file before it shared this format: read as kind "marl-evader"
+_MARL_ACTOR = "hjpursuit.marl-actor/1"
 
 
 class CheckpointError(ConfigError):
@@ -25,11 +28,8 @@ class CheckpointError(ConfigError):
 
 
 def save(path: str | os.PathLike, kind: str, config: dict, **state: Any) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     payload = {"format": FORMAT, "kind": kind, "config": json.dumps(config), **state}
-    write_bytes_atomic(path, to_bytes(payload))
-    return path
+    return write_bytes(path, to_bytes(payload))
 
 
 def to_bytes(obj) -> bytes:
@@ -37,16 +37,6 @@ def to_bytes(obj) -> bytes:
     buf = io.BytesIO()
     torch.save(obj, buf)
     return buf.getvalue()
-
-
-def write_bytes_atomic(path: Path, data: bytes) -> None:
-    """A temporary file in the same folder, then a rename: a kill leaves the old file."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        tmp.write_bytes(data)
-        os.replace(tmp, path)
-    finally:
-        tmp.unlink(missing_ok=True)
 
 
 def load(path: str | os.PathLike, kind: str | None = None, field: str = "checkpoint") -> dict:
@@ -61,6 +51,9 @@ def load(path: str | os.PathLike, kind: str | None = None, field: str = "checkpo
         raise CheckpointError(
             f"{field} = {str(path)!r} is not a readable checkpoint: {e}"
         ) from None
+    if isinstance(payload, dict) and payload.get("format") == _MARL_ACTOR:
+        payload = {"format": FORMAT, "kind": "marl-evader", "config": payload.get("config", "{}"),
+                   "model": payload.get("state_dict", {})}  # fmt: skip
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:
         raise CheckpointError(f"{field} = {str(path)!r} is not a {FORMAT} file")
     if kind is not None and payload.get("kind") != kind:
