@@ -5,7 +5,7 @@ network sizes: the quick lookahead teacher vs the random evader.
         [--eval-every 2] [--ics 200] [--target 0.9] [--ablations] [--threads 1]
 
 For each seed: our PPO (learning.training.teacher.train, preset quick) and rsl_rl's
-OnPolicyRunner on learning.rsl_rl.RslRlVecEnv with learning.rsl_rl.runner_config (the same
+OnPolicyRunner on learning.adapters.rsl_rl.RslRlVecEnv with learning.adapters.rsl_rl.runner_config (the same
 settings), the same iteration count and the same first world (seed). Every eval_every
 iterations both are played greedily on the same fixed ICs (loop.greedy_eval: seed-0 ICs, the
 random evader's seed-0 streams). Rows: env steps, training wall-clock (evaluation time
@@ -52,7 +52,7 @@ def _rsl():
     from rsl_rl.modules import MLP
     from rsl_rl.runners import OnPolicyRunner
 
-    from learning.rsl_rl import RslRlPursuer, RslRlVecEnv, runner_config
+    from learning.adapters.rsl_rl import RslRlPursuer, RslRlVecEnv, runner_config
 
     class GlobalClipPPO(PPO):
         """rsl_rl's PPO with one grad-norm clip over actor and critic together (ours)."""
@@ -505,7 +505,7 @@ def markdown(res: dict) -> str:
             "Our PPO with what it took from rsl_rl undone: ours+global-clip = one grad-norm",
             "clip over actor and critic together; ours+no-bootstrap = time-outs terminal;",
             "ours+before = both (our PPO before this benchmark). rsl_rl moved one step at a",
-            "time towards that former PPO (learning.rsl_rl / this script): global-clip = that",
+            "time towards that former PPO (learning.adapters.rsl_rl / this script): global-clip = that",
             "one clip; no-bootstrap = time-outs terminal; small-init = rsl_rl's MLP with the",
             "last layer x0.01 (our init); our-net = our lookahead encoder network with our",
             "init; our-net-default-init = it with PyTorch's init; all-three = global clip, no",

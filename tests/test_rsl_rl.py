@@ -1,4 +1,4 @@
-"""learning.rsl_rl: the world behind rsl-rl-lib's VecEnv (observation groups, time-outs, the
+"""learning.adapters.rsl_rl: the world behind rsl-rl-lib's VecEnv (observation groups, time-outs, the
 episode clocks), and rsl_rl's own PPO (OnPolicyRunner) training on it."""
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ TensorDict = pytest.importorskip("tensordict").TensorDict
 from rsl_rl.env import VecEnv  # noqa: E402
 from rsl_rl.runners import OnPolicyRunner  # noqa: E402
 
-from learning.rsl_rl import LookaheadNet, RslRlPursuer, RslRlVecEnv, runner_config  # noqa: E402
+from learning.adapters.rsl_rl import LookaheadNet, RslRlPursuer, RslRlVecEnv, runner_config  # noqa: E402
 from learning.training import loop  # noqa: E402
 from learning.training.teacher import TeacherConfig  # noqa: E402
 from learning.world.env import WorldConfig  # noqa: E402

@@ -1,7 +1,7 @@
 """The world as an rsl-rl-lib `VecEnv`, so that rsl_rl's own PPO (OnPolicyRunner) trains on it.
 
     from rsl_rl.runners import OnPolicyRunner
-    from learning.rsl_rl import RslRlPursuer, RslRlVecEnv, runner_config
+    from learning.adapters.rsl_rl import RslRlPursuer, RslRlVecEnv, runner_config
 
     env = RslRlVecEnv(num_envs=1024, evader="random", seed=0)
     runner = OnPolicyRunner(env, runner_config(), log_dir=None, device="cpu")
@@ -39,7 +39,7 @@ try:
     from tensordict import TensorDict
 except ImportError as e:  # pragma: no cover - depends on the environment
     raise ImportError(
-        "learning.rsl_rl needs rsl-rl-lib (pip install 'rsl-rl-lib>=5') and tensordict"
+        "learning.adapters.rsl_rl needs rsl-rl-lib (pip install 'rsl-rl-lib>=5') and tensordict"
     ) from e
 
 from learning.agents.base import Pursuer
@@ -209,7 +209,7 @@ def runner_config(cfg=None, *, actor: str = "mlp") -> dict:
     }
     if actor == "lookahead":
         actor_cfg["network_cfg"] = {
-            "class_name": "learning.rsl_rl:LookaheadNet",
+            "class_name": "learning.adapters.rsl_rl:LookaheadNet",
             "hidden_dims": list(net.actor_hidden),
             "encoder_hidden": list(net.encoder_hidden),
             "latent_dim": net.latent_dim,
