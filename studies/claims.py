@@ -18,7 +18,6 @@ across the variants) and command.txt.
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 import time
@@ -68,10 +67,8 @@ def plan_variant(preset: dict, name: str) -> tuple[list, dict]:
         "adaptation": adaptation.build(plan),
         "direct_ppo": direct_ppo.build(plan),
     }
-    sizes = argparse.Namespace(**latent_ablation.SIZES[preset["size"]])
-    abl, runs, ev = latent_ablation.stages(sizes, preset["seeds"], v.data())
-    built["latent"] = (runs, ev, sizes.capture_level)
-    return plan.all() + abl, built
+    built["latent"] = latent_ablation.build(plan)
+    return plan.all(), built
 
 
 def measure(records: dict, built: dict, seeds: list[int]) -> list[Claim]:

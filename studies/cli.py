@@ -66,6 +66,7 @@ def resolve_preset(args) -> dict:
     """The preset of --preset, --seeds and --jobs, in the world of --variant and --world."""
     p = preset_of(args.preset, args.seeds, args.jobs)
     p["variant"] = resolve_variant(args)
+    p["size"] = args.preset
     return p
 
 
@@ -99,16 +100,19 @@ def run_pipeline(plan: Plan, args) -> dict:
     return records
 
 
-def run_study(prog: str, doc: str, out: str, argv, build):
-    """Parse the shared options, plan the study with build(plan) -> what it needs of the plan,
-    and run the pipeline. Returns (args, argv, plan, built, records) with args.out made, or
-    the exit code 2 after one line on stderr for bad input or a failed stage."""
+def run_study(prog: str, doc: str, out: str, argv, build, add_arguments=None):
+    """Parse the shared options (and the study's own: add_arguments(parser) -> the names it
+    added, which reach build as plan.options), plan the study with build(plan) -> what it
+    needs of the plan, and run the pipeline. Returns (args, argv, plan, built, records) with
+    args.out made, or the exit code 2 after one line on stderr for bad input or a failed
+    stage."""
     argv = list(sys.argv[1:] if argv is None else argv)
     ap = OneLineParser(prog=prog, description=doc.split("\n\n")[0])
     add_pipeline_arguments(ap, out)
+    own = add_arguments(ap) if add_arguments else ()
     args = ap.parse_args(argv)
     try:
-        plan = Plan(resolve_preset(args))
+        plan = Plan(resolve_preset(args), {k: getattr(args, k) for k in own})
         built = build(plan)
         records = run_pipeline(plan, args)
     except (ConfigError, pipeline.PipelineError) as e:

@@ -1,8 +1,9 @@
 """Latent-intent ablation (SPEC C1, C2): reactive vs lookback vs lookahead against the Dubins
 evader, on true state, over several seeds.
 
-    python -m studies.latent_ablation [--seeds 0,1,2] [--iterations 200] [--num-envs 512]
-        [--student-iterations 300] [--out results/latent_ablation] [--jobs 2] [--cache DIR]
+    python -m studies.latent_ablation [--preset default|smoke|paper] [--seeds 0,1,2]
+        [--iterations 200] [--num-envs 512] [--student-iterations 300] [--jobs 2] [--cache DIR]
+        [--variant NAME] [--world KEY=VALUE] [--out results/latent_ablation]
 
 - reactive: PPO on the present x_rel; lookback: recurrent PPO on the history of x_rel and past
   actions; lookahead (the paper's): the DAgger student in "full" mode (history LSTM supervised
@@ -18,9 +19,9 @@ evader, on true state, over several seeds.
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
-import sys
 from pathlib import Path
 
 import matplotlib
@@ -32,17 +33,15 @@ import xarray as xr  # noqa: E402
 
 from core import checkpoints  # noqa: E402
 from core.atomic import save_figure, write_text  # noqa: E402
-from core.checks import ConfigError  # noqa: E402
-from learning.cli import OneLineParser  # noqa: E402
 from learning.eval.evaluate import summary, write_netcdf  # noqa: E402
 from learning.eval.replay import draw_snapshot, episode  # noqa: E402
 from learning.training import curves  # noqa: E402
 from learning.training.student import StudentConfig  # noqa: E402
 from learning.training.teacher import TeacherConfig  # noqa: E402
 from learning.variants import run_values  # noqa: E402
-from studies import pipeline  # noqa: E402
-from studies.cli import add_variant_arguments, resolve_variant, write_command  # noqa: E402
+from studies.cli import finish, run_study  # noqa: E402
 from studies.pipeline import Stage  # noqa: E402
+from studies.plan import Plan  # noqa: E402
 from studies.plots import capture_heatmaps  # noqa: E402
 from studies.stages import EVAL_FILE  # noqa: E402
 from studies.tables import CLAIMS_HEAD, Claim, fmt  # noqa: E402
@@ -227,41 +226,42 @@ def claims(m: dict, capture_level: float) -> list[Claim]:
     ]  # fmt: skip
 
 
+#: the ablation's own options (default: its preset's size, SIZES)
+OPTIONS = ("iterations", "num_envs", "student_iterations", "eval_every", "probe_ics", "ics",
+           "capture_level")  # fmt: skip
+
+
+def add_arguments(ap) -> tuple[str, ...]:
+    for name in OPTIONS:
+        kind = float if name == "capture_level" else int
+        flag = "--" + name.replace("_", "-")
+        ap.add_argument(flag, type=kind, help=f"default: the preset's {name} (SIZES)")
+    return OPTIONS
+
+
+def sizes_of(plan: Plan) -> argparse.Namespace:
+    """The ablation's sizes: its preset's (SIZES[--preset]), with the options given."""
+    given = {k: v for k, v in plan.options.items() if v is not None}
+    return argparse.Namespace(**{**SIZES[plan.p["size"]], **given})
+
+
+def build(plan: Plan) -> tuple[dict, str, float]:
+    """The ablation's stages added to the plan; (its runs, its evaluation, capture level)."""
+    sizes = sizes_of(plan)
+    added, runs, eval_stage = stages(sizes, plan.p["seeds"], plan.variant)
+    for stage in added:
+        if stage.run.endswith(":teacher"):  # every config is checked before anything trains
+            TeacherConfig(**stage.config["values"])
+        plan.add(stage)
+    return runs, eval_stage, sizes.capture_level
+
+
 def main(argv=None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    ap = OneLineParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    ap.add_argument("--seeds", default="0,1,2")
-    d = SIZES["default"]
-    ap.add_argument("--preset", default=d["preset"], help="the learning preset of the networks")
-    ap.add_argument("--iterations", type=int, default=d["iterations"])
-    ap.add_argument("--num-envs", type=int, default=d["num_envs"])
-    ap.add_argument("--student-iterations", type=int, default=d["student_iterations"])
-    ap.add_argument("--eval-every", type=int, default=d["eval_every"])
-    ap.add_argument("--probe-ics", type=int, default=d["probe_ics"])
-    ap.add_argument("--ics", type=int, default=d["ics"])
-    ap.add_argument("--capture-level", type=float, default=d["capture_level"])
-    ap.add_argument("--jobs", type=int, default=2, help="local worker processes")
-    ap.add_argument("--scheduler", help="address of a Dask distributed scheduler")
-    add_variant_arguments(ap, "results/latent_ablation")
-    ap.add_argument("--cache", type=Path, default=Path("cache/studies"))
-    args = ap.parse_args(argv)
-    try:
-        variant = resolve_variant(args)
-        seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
-        if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
-            raise ConfigError(f"--seeds {args.seeds!r} must list distinct seeds >= 0")
-        if args.jobs < 1:
-            raise ConfigError(f"--jobs {args.jobs} must be >= 1")
-        plan, runs, eval_stage = stages(args, seeds, variant)
-        for stage in plan:  # every config is checked before anything trains
-            if stage.run.endswith(":teacher"):
-                TeacherConfig(**stage.config["values"])
-        records = pipeline.run(plan, args.cache, jobs=args.jobs, scheduler=args.scheduler)
-    except (ConfigError, TypeError, ValueError, pipeline.PipelineError) as e:
-        sys.stderr.write(f"{PROG}: error: {e}\n")
-        return 2
-    out = args.out
-    out.mkdir(parents=True, exist_ok=True)
+    got = run_study(PROG, __doc__, "results/latent_ablation", argv, build, add_arguments)
+    if isinstance(got, int):
+        return got
+    args, argv, plan, (runs, eval_stage, capture_level), records = got
+    sizes, seeds, out = sizes_of(plan), plan.p["seeds"], args.out
     histories = histories_of(records, runs, out)
     ds = xr.load_dataset(Path(records[eval_stage]["folder"]) / EVAL_FILE, engine="h5netcdf")
 
@@ -287,19 +287,19 @@ def main(argv=None) -> int:
     curves.plot_curves(runs, out / "curves.png", ("reward", "capture_rate", "eval_capture_rate"))
 
     # ---------------------------------------------------------------- claims
-    m = measures(ds, histories, seeds, args.capture_level)
+    m = measures(ds, histories, seeds, capture_level)
     ttc, cap, conv, rew = m["ttc"], m["capture"], m["time_to_capture_level_s"], m["final_reward"]
     lines = [
         "# Latent-intent ablation vs the Dubins evader (true state)",
         "",
-        f"Seeds {seeds}; PPO {args.iterations} iterations x {args.num_envs} envs x 10 steps "
-        f"(preset {args.preset} networks); lookahead = full-mode DAgger student "
-        f"({args.student_iterations} iterations) of a PPO lookahead teacher. Evaluation: "
-        f"{args.ics} ICs (seed 0). Intervals: mean [95 % t-interval] over seeds. Wall-clock on "
+        f"Seeds {seeds}; PPO {sizes.iterations} iterations x {sizes.num_envs} envs x 10 steps "
+        f"(preset {sizes.preset} networks); lookahead = full-mode DAgger student "
+        f"({sizes.student_iterations} iterations) of a PPO lookahead teacher. Evaluation: "
+        f"{sizes.ics} ICs (seed 0). Intervals: mean [95 % t-interval] over seeds. Wall-clock on "
         "a shared 2-core CPU.",
         "",
         "| arch | capture rate | mean time-to-capture [s] (uncaptured = 20 s) | final reward | "
-        f"time to {args.capture_level:.0%} probe capture [s] |",
+        f"time to {capture_level:.0%} probe capture [s] |",
         "|---|---|---|---|---|",
     ]
     for a in ("reactive", "lookback", "lookahead-teacher", "lookahead"):
@@ -323,16 +323,12 @@ def main(argv=None) -> int:
     lines += [
         "",
         *CLAIMS_HEAD,
-        *(c.row() for c in claims(m, args.capture_level)),
+        *(c.row() for c in claims(m, capture_level)),
         "",
         summary(ds),
     ]
-    text = "\n".join(lines) + "\n"
-    write_text(out / "claims.md", text)
     write_text(out / "claims.json", json.dumps(m, indent=2) + "\n")
-    print(text)
-    write_command(out, PROG, argv)
-    return 0
+    return finish(out, PROG, argv, [*lines, ""], "claims.md")
 
 
 def _trajectories(ds, pursuers, path):

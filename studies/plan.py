@@ -39,17 +39,18 @@ class Plan:
     those of before variants and two variants that differ only in sensing share every stage
     that does not."""
 
-    def __init__(self, preset: dict):
+    def __init__(self, preset: dict, options: dict | None = None):
         self.p = preset
+        self.options = dict(options or {})  # a study's own CLI options (studies.cli.run_study)
         self.variant = v = preset.get("variant") or {}
         self.world, self.kalman = dict(v.get("world", {})), dict(v.get("kalman", {}))
         self.evader_params = dict(v.get("evaders", {}))
         lags = self.world.get("lag_tau", 0) > 0
         self.game = {**preset["game"], **preset.get("lag_game", {})} if lags else preset["game"]
         self.stages: dict[str, Stage] = {}
-        self._add(Stage("tube", S + "tube", {"game": self.game, **self._world_part()}))
+        self.add(Stage("tube", S + "tube", {"game": self.game, **self._world_part()}))
 
-    def _add(self, stage: Stage) -> str:
+    def add(self, stage: Stage) -> str:
         self.stages.setdefault(stage.name, stage)
         return stage.name
 
@@ -78,7 +79,7 @@ class Plan:
         needs = {"tube": "tube"}
         if evader == "marl":
             needs["marl"] = self.marl()
-        return self._add(
+        return self.add(
             Stage(
                 f"teacher/{evader}/s{seed}",
                 S + "teacher",
@@ -93,7 +94,7 @@ class Plan:
         name, over = self.p["marl"]
         values = MarlConfig.preset_values(name, **{**over, "seed": MARL_SEED})
         needs = {"teacher": self.teacher("random", MARL_SEED)}
-        return self._add(Stage("marl", S + "marl", {"values": values}, needs))
+        return self.add(Stage("marl", S + "marl", {"values": values}, needs))
 
     def student(self, evader: str, mode: str, seed: int) -> str:
         name, over = self.p["student"]
@@ -106,7 +107,7 @@ class Plan:
             needs["teacher"] = t
         if evader == "marl":
             needs["marl"] = self.marl()
-        return self._add(
+        return self.add(
             Stage(
                 f"student/{student_label(evader, mode)}/s{seed}",
                 S + "student",
@@ -124,7 +125,7 @@ class Plan:
         # registry pursuers may read the stage's camera (pure-pursuit-kf); learned ones bring
         # the camera they were trained with
         senses = any(p["kind"] == "registry" for p in pursuers)
-        return self._add(Stage(name, S + "evaluate", {**cfg, **self._common(senses)}, needs))
+        return self.add(Stage(name, S + "evaluate", {**cfg, **self._common(senses)}, needs))
 
     def eval_student(self, evader: str, mode: str, seed: int, evaders=TEST_EVADERS) -> str:
         label = student_label(evader, mode)
@@ -148,7 +149,7 @@ class Plan:
         planned = [e for e in evaders if e in ("random", "dubins")]  # the non-reactive ones
         cfg = {"evaders": planned, "ics": self.p["ics"], **self._common()}  # true state
         cfg.update(self._evaders(planned))
-        return self._add(Stage("oracles", S + "oracles", cfg, {"tube": "tube"}))
+        return self.add(Stage("oracles", S + "oracles", cfg, {"tube": "tube"}))
 
     def finetune(self, evader: str, seed: int, new_evader: str = "dubins") -> str:
         """The partial student trained against `evader`, finetuned against `new_evader`."""
@@ -160,7 +161,7 @@ class Plan:
         needs = {"tube": "tube", "student": self.student(evader, "partial", seed)}
         if new_evader == "marl":
             needs["marl"] = self.marl()
-        return self._add(
+        return self.add(
             Stage(
                 f"finetune/{evader}-to-{new_evader}/s{seed}",
                 S + "finetune",
@@ -179,7 +180,7 @@ class Plan:
         needs = {"tube": "tube"}
         if evader == "marl":
             needs["marl"] = self.marl()
-        return self._add(
+        return self.add(
             Stage(
                 f"direct_ppo/{evader}/s{seed}",
                 S + "direct_ppo",
@@ -198,4 +199,7 @@ class Plan:
         return self._eval(f"eval/random-action/s{seed}", [spec], {}, evaders)
 
     def all(self) -> list[Stage]:
-        return list(self.stages.values())
+        """Every stage planned; the tube, planned up front for the stages that share it, only
+        where one of them needs it."""
+        needed = {n for s in self.stages.values() for n in s.needs.values()}
+        return [s for s in self.stages.values() if s.name != "tube" or "tube" in needed]

@@ -85,9 +85,26 @@ def evaluate(
         if len(set(labels)) != len(labels) or not labels:
             raise ValueError(f"{what} labels must be unique and non-empty, got {labels}")
     ics = initial_conditions(n_ic, seed, world)
-    record = trajectories or clairvoyant
-    runs = {}
-    own_sensing = {}  # pursuers that bring the camera and filter they were trained with
+    runs, own_sensing = _run_pairs(
+        ps, es, ics, world, sensing, trajectories or clairvoyant, progress
+    )
+    p_labels, e_labels = [p for p, _ in ps], [e for e, _ in es]
+    ds = _dataset(runs, p_labels, e_labels, ics, world, sensing, seed)
+    if own_sensing:  # {pursuer label: its sensing config}, where it is not sensing_config
+        ds.attrs["pursuer_sensing"] = json.dumps(own_sensing)
+    if trajectories:
+        ds = _add_trajectories(ds, runs, (p_labels, e_labels), world)
+    if clairvoyant:
+        ds = _add_clairvoyant(ds, runs, es, ics, world, sensing)
+    if hji:
+        ds = _add_hji(ds, ics, world, (params or {}).get("game", {}))
+    return ds
+
+
+def _run_pairs(ps, es, ics, world, sensing, record: bool, progress: bool):
+    """Every pursuer against every evader on the ICs -> ({(p, e): episode arrays}, the sensing
+    of each pursuer that brings its own)."""
+    runs, own_sensing = {}, {}
     pairs = [(p, e) for p in ps for e in es]
     bar = _progress(len(pairs), progress)
     for (p_label, p_make), (e_label, e_make) in pairs:
@@ -98,25 +115,37 @@ def evaluate(
         runs[p_label, e_label] = run_episodes(pursuer, e_make(), ics, world, sensing, record)
         bar.update(1)
     bar.close()
+    return runs, own_sensing
 
-    p_labels, e_labels = [p for p, _ in ps], [e for e, _ in es]
-    shape = (len(p_labels), len(e_labels), n_ic)
 
-    def stack(key, dtype=None):
-        arr = np.stack([np.stack([runs[p, e][key] for e in e_labels]) for p in p_labels])
-        return arr.astype(dtype) if dtype else arr
+DIMS = ("pursuer", "evader", "ic")
 
-    dims = ("pursuer", "evader", "ic")
+
+def _stack(runs, labels, key, dtype=None):
+    """runs[p, e][key] as one array over (pursuer, evader, ...)."""
+    p_labels, e_labels = labels
+    arr = np.stack([np.stack([runs[p, e][key] for e in e_labels]) for p in p_labels])
+    return arr.astype(dtype) if dtype else arr
+
+
+def _dataset(runs, p_labels, e_labels, ics, world, sensing, seed) -> xr.Dataset:
+    """The capture statistics of every pair, the ICs as coordinates, the inputs as attrs."""
+    labels = (p_labels, e_labels)
     ics_np = ics.numpy()
+    n_ic = len(ics_np)
     ds = xr.Dataset(
         {
-            "captured": (dims, stack("captured", bool)),
+            "captured": (DIMS, _stack(runs, labels, "captured", bool)),
             "time_to_capture": (
-                dims,
-                stack("time_to_capture", np.float64),
+                DIMS,
+                _stack(runs, labels, "time_to_capture", np.float64),
                 {"units": "s", "long_name": "time to capture (nan: not captured)"},
             ),
-            "min_distance": (dims, stack("min_distance", np.float64), {"units": "m"}),
+            "min_distance": (
+                DIMS,
+                _stack(runs, labels, "min_distance", np.float64),
+                {"units": "m"},
+            ),
         },
         coords={
             "pursuer": p_labels,
@@ -139,31 +168,29 @@ def evaluate(
             "torch_version": str(torch.__version__),
         },
     )
-    if own_sensing:  # {pursuer label: its sensing config}, where it is not sensing_config
-        ds.attrs["pursuer_sensing"] = json.dumps(own_sensing)
-    assert ds.captured.shape == shape
-    if trajectories:
-        step = np.arange(world.episode_steps + 1)
-        tdims = (*dims, "step")
-        ds = ds.assign_coords(step=step, time=("step", step * world.dt))
-        for key, extra in (
-            ("pursuer_state", ("state",)),
-            ("evader_state", ("state",)),
-            ("pursuer_control", ("control",)),
-            ("evader_control", ("control",)),
-            ("estimate", ("state",)),
-            ("estimate_var", ("state",)),
-            ("detected", ()),
-            ("future", ("future_step", "state")),
-        ):
-            if key in runs[p_labels[0], e_labels[0]]:
-                ds[key] = ((*tdims, *extra), stack(key))
-        ds = ds.assign_coords(state=["x", "y", "theta"], control=["v", "w"])
-    if clairvoyant:
-        ds = _add_clairvoyant(ds, runs, es, ics, world, sensing)
-    if hji:
-        ds = _add_hji(ds, ics, world, (params or {}).get("game", {}))
+    assert ds.captured.shape == (len(p_labels), len(e_labels), n_ic)
     return ds
+
+
+def _add_trajectories(ds: xr.Dataset, runs, labels, world) -> xr.Dataset:
+    """Every recorded per-step array of the episodes, over (pursuer, evader, ic, step, ...)."""
+    step = np.arange(world.episode_steps + 1)
+    tdims = (*DIMS, "step")
+    ds = ds.assign_coords(step=step, time=("step", step * world.dt))
+    first = runs[labels[0][0], labels[1][0]]
+    for key, extra in (
+        ("pursuer_state", ("state",)),
+        ("evader_state", ("state",)),
+        ("pursuer_control", ("control",)),
+        ("evader_control", ("control",)),
+        ("estimate", ("state",)),
+        ("estimate_var", ("state",)),
+        ("detected", ()),
+        ("future", ("future_step", "state")),
+    ):
+        if key in first:
+            ds[key] = ((*tdims, *extra), _stack(runs, labels, key))
+    return ds.assign_coords(state=["x", "y", "theta"], control=["v", "w"])
 
 
 def _add_hji(ds, ics, world, game_params):
