@@ -62,6 +62,7 @@ class WorldSpec:
         return torch.Generator(device=self.device).manual_seed(int(self.seed))
 
 
+@dataclass(eq=False)  # tensors have no single truth value: observations compare by identity
 class EvaderObs:
     """The evader's full observation; derived quantities are computed on first access only.
 
@@ -69,14 +70,12 @@ class EvaderObs:
     pursuer_velocity: (N, 2) the pursuer's current [v, w] (what the lagged game's evader reads).
     """
 
-    def __init__(self, pursuer: Tensor, evader: Tensor, step: Tensor, dt: float, horizon_s: float,
-                 pursuer_velocity: Tensor | None = None):  # fmt: skip
-        self.pursuer = pursuer
-        self.evader = evader
-        self.step = step
-        self.dt = dt
-        self.horizon_s = horizon_s
-        self.pursuer_velocity = pursuer_velocity
+    pursuer: Tensor
+    evader: Tensor
+    step: Tensor
+    dt: float
+    horizon_s: float
+    pursuer_velocity: Tensor | None = None
 
     @cached_property
     def rel_pursuer(self) -> Tensor:

@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 import xarray as xr
 
+from learning.eval.evaluate import markdown_table
 from learning.training.curves import write_csv  # noqa: F401 - the studies' CSV writer too
 
 STATS = ("capture_rate", "mean_ttc", "median_ttc")
@@ -163,23 +164,15 @@ def fmt(interval: tuple[float, float, float], digits: int = 2) -> str:
 def markdown(rows: Sequence[dict]) -> str:
     ratio_h = any("mean_ratio_to_hji" in r for r in rows)
     ratio_c = any("mean_ratio_to_clairvoyant" in r for r in rows)
-    head = "| pursuer | evader | seeds | capture rate | mean t [s] | median t [s] |"
-    rule = "|---|---|---|---|---|---|"
-    if ratio_h:
-        head, rule = head + " t / HJI t |", rule + "---|"
-    if ratio_c:
-        head, rule = head + " t / clairvoyant t |", rule + "---|"
-    lines = [head, rule]
+    head = ["pursuer", "evader", "seeds", "capture rate", "mean t [s]", "median t [s]"]
+    head += ["t / HJI t"] * ratio_h + ["t / clairvoyant t"] * ratio_c
+    ratios = ["mean_ratio_to_hji"] * ratio_h + ["mean_ratio_to_clairvoyant"] * ratio_c
+    cells = []
     for r in rows:
-        line = (
-            f"| {r['pursuer']} | {r['evader']} | {r['seeds']} | {ci(r, 'capture_rate', 3)} | "
-            f"{ci(r, 'mean_ttc')} | {ci(r, 'median_ttc')} |"
-        )
-        if ratio_h:
-            v = r.get("mean_ratio_to_hji", math.nan)
-            line += f" {v:.2f} |" if math.isfinite(v) else " - |"
-        if ratio_c:
-            v = r.get("mean_ratio_to_clairvoyant", math.nan)
-            line += f" {v:.2f} |" if math.isfinite(v) else " - |"
-        lines.append(line)
-    return "\n".join(lines)
+        cell = [r["pursuer"], r["evader"], r["seeds"], ci(r, "capture_rate", 3)]
+        cell += [ci(r, "mean_ttc"), ci(r, "median_ttc")]
+        for key in ratios:
+            v = r.get(key, math.nan)
+            cell.append(f"{v:.2f}" if math.isfinite(v) else "-")
+        cells.append(cell)
+    return markdown_table(head, cells)

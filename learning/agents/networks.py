@@ -26,6 +26,17 @@ ARCHS = ("lookahead", "reactive", "lookback")
 ACTION_DIM = 2
 
 
+def _check_net(config, sizes: tuple[str, ...], counts: tuple[str, ...]) -> None:
+    """The fields every network config shares: its angle, its layer sizes (stored as tuples)
+    and its positive counts."""
+    c = type(config).__name__
+    check_choice(c, "angle", config.angle, ANGLES)
+    for f in sizes:
+        object.__setattr__(config, f, _check_sizes(c, f, getattr(config, f)))
+    for f in counts:
+        check_int(c, f, getattr(config, f), 1)
+
+
 def _check_sizes(owner: str, field: str, sizes) -> tuple[int, ...]:
     sizes = tuple(sizes)
     if not sizes:
@@ -47,13 +58,9 @@ class NetConfig:
     angle: str = "heading"  # the relative angle it reads (learning.world.features.ANGLES)
 
     def __post_init__(self) -> None:
-        c = "NetConfig"
-        check_choice(c, "angle", self.angle, ANGLES)
-        for f in ("actor_hidden", "critic_hidden", "encoder_hidden"):
-            object.__setattr__(self, f, _check_sizes(c, f, getattr(self, f)))
-        check_int(c, "latent_dim", self.latent_dim, 1)
-        check_int(c, "lstm_hidden", self.lstm_hidden, 1)
-        check_number(c, "init_std", self.init_std, 0.0, 10.0, lo_open=True)
+        _check_net(self, ("actor_hidden", "critic_hidden", "encoder_hidden"),
+                   ("latent_dim", "lstm_hidden"))  # fmt: skip
+        check_number("NetConfig", "init_std", self.init_std, 0.0, 10.0, lo_open=True)
 
 
 def mlp(inp: int, hidden: tuple[int, ...], out: int) -> nn.Sequential:
@@ -213,12 +220,7 @@ class StudentNetConfig:
     angle: str = "heading"  # the relative angle it reads (learning.world.features.ANGLES)
 
     def __post_init__(self) -> None:
-        c = "StudentNetConfig"
-        check_choice(c, "angle", self.angle, ANGLES)
-        check_int(c, "lstm_hidden", self.lstm_hidden, 1)
-        for f in ("latent_hidden", "policy_hidden"):
-            object.__setattr__(self, f, _check_sizes(c, f, getattr(self, f)))
-        check_int(c, "latent_dim", self.latent_dim, 1)
+        _check_net(self, ("latent_hidden", "policy_hidden"), ("lstm_hidden", "latent_dim"))
 
 
 def student_obs_dim(mode: str) -> int:

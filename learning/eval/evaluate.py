@@ -302,28 +302,28 @@ def summary(ds: xr.Dataset) -> str:
     """A Markdown table: capture rate and capture-time statistics per pair, and the ratios to
     the oracles when present (means over the ICs where both are finite)."""
     hji, cv = "hji_time" in ds, "clairvoyant_time" in ds
-    head = "| pursuer | evader | captured | mean t [s] | median t [s] |"
-    rule = "|---|---|---|---|---|"
-    if hji:
-        head, rule = head + " HJI t [s] | t / HJI t |", rule + "---|---|"
-    if cv:
-        head, rule = head + " clairvoyant t [s] | t / clairvoyant t |", rule + "---|---|"
-    lines = [head, rule]
+    head = ["pursuer", "evader", "captured", "mean t [s]", "median t [s]"]
+    head += ["HJI t [s]", "t / HJI t"] * hji + ["clairvoyant t [s]", "t / clairvoyant t"] * cv
+    rows = []
     for p in ds.pursuer.values:
         for e in ds.evader.values:
             sel = ds.sel(pursuer=p, evader=e)
             t = sel.time_to_capture.values
             median = float(np.nanmedian(t)) if np.isfinite(t).any() else float("nan")
-            row = (
-                f"| {p} | {e} | {sel.captured.values.mean():.3f} | {_mean(t):.2f} | {median:.2f} |"
-            )
-            if hji:
-                row += f" {_mean(sel.hji_time):.2f} | {_mean(sel.ratio_to_hji):.2f} |"
-            if cv:
-                row += (
-                    f" {_mean(sel.clairvoyant_time):.2f} | {_mean(sel.ratio_to_clairvoyant):.2f} |"
-                )
-            lines.append(row)
+            row = [p, e, f"{sel.captured.values.mean():.3f}", f"{_mean(t):.2f}", f"{median:.2f}"]
+            for var in ("hji_time", "ratio_to_hji") * hji + (
+                "clairvoyant_time",
+                "ratio_to_clairvoyant",
+            ) * cv:
+                row.append(f"{_mean(sel[var]):.2f}")
+            rows.append(row)
+    return markdown_table(head, rows)
+
+
+def markdown_table(head: Sequence[str], rows) -> str:
+    """A Markdown table of the column names and the rows (each a sequence of cells)."""
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(map(str, row)) + " |" for row in rows]
     return "\n".join(lines)
 
 
