@@ -73,22 +73,18 @@ def timed_solve(game, grid, horizon, settings, repeats) -> tuple[float, object, 
     return seconds, sol, int(sol["steps"].values.sum())
 
 
-def unicycle_rows(shape, extent, horizon, accuracies, repeats, with_reference=True, ref_repeats=1):
-    game = hjreach.RelativeUnicycleGame()
-    grid = hjreach.RelativeUnicycleGame.default_grid(shape, extent)
-    times = [0.0, horizon]
-    rows = []
+def timed_rows(case, game_cls, shape, extent, horizon, accuracies, repeats):
+    """Our timed solve on game_cls's default grid at each accuracy: (game, grid, settings,
+    solution, seconds, row), the row with the fields every case reports."""
+    game = game_cls()
+    grid = game_cls.default_grid(shape, extent)
     for acc in accuracies:
         settings = hjreach.SolverSettings.with_accuracy(acc)
         ours_s, sol, steps = timed_solve(game, grid, horizon, settings, repeats)
-        ours = sol["value"].values[-1]
         row = {
             **_stamp(),
-            "case": "relative_unicycle",
+            "case": case,
             "accuracy": acc,
-            "scheme": settings.scheme,
-            "integrator": f"TVD-RK{settings.integrator}",
-            "dissipation": settings.dissipation,
             "grid": "x".join(map(str, shape)),
             "extent_m": extent,
             "horizon": horizon,
@@ -96,24 +92,48 @@ def unicycle_rows(shape, extent, horizon, accuracies, repeats, with_reference=Tr
             "ours_s": round(ours_s, 3),
             "ours_ns_per_point_step": round(ours_s / steps / grid.size * 1e9, 2),
         }
+        yield game, grid, settings, sol, ours_s, row
+
+
+def timed_reference(game, grid, horizon, accuracy, ours_s, steps, repeats):
+    """The reference's last values over [0, horizon], compilation excluded, and its timing
+    fields beside ours."""
+    reference_solve(game, grid, [0.0, 0.05], accuracy)  # compile (same shapes)
+    ref_s, ref = _best_of(lambda: reference_solve(game, grid, [0.0, horizon], accuracy), repeats)
+    return ref[-1], {
+        "reference_s": round(ref_s, 3),
+        "reference_ns_per_point_step": round(ref_s / steps / grid.size * 1e9, 2),
+        "speedup": round(ref_s / ours_s, 2),
+    }
+
+
+def unicycle_rows(shape, extent, horizon, accuracies, repeats, with_reference=True, ref_repeats=1):
+    rows = []
+    cases = timed_rows("relative_unicycle", hjreach.RelativeUnicycleGame, shape, extent, horizon,
+                       accuracies, repeats)  # fmt: skip
+    for game, grid, settings, sol, ours_s, row in cases:
+        ours = sol["value"].values[-1]
+        row.update(
+            scheme=settings.scheme,
+            integrator=f"TVD-RK{settings.integrator}",
+            dissipation=settings.dissipation,
+        )
         flops = flops_per_point_stage(game, grid, settings) * settings.integrator
         row["flops_per_point_step"] = round(flops, 1)
-        row["ours_gflops"] = round(flops * steps * grid.size / ours_s / 1e9, 2)
+        row["ours_gflops"] = round(flops * row["steps"] * grid.size / ours_s / 1e9, 2)
         if with_reference:
-            reference_solve(game, grid, [0.0, 0.05], acc)  # compile (same shapes)
-            ref_s, ref = _best_of(lambda a=acc: reference_solve(game, grid, times, a), ref_repeats)
-            ref = ref[-1]
+            acc = row["accuracy"]
+            ref, timing = timed_reference(game, grid, horizon, acc, ours_s, row["steps"],
+                                          ref_repeats)  # fmt: skip
             band = np.abs(ref) < 1
             # Extrapolating "away from zero" flips with the sign of V at the edge, so where the
             # zero level reaches the box the edge nodes amplify round-off; report both.
             k = get_scheme(settings.scheme).width
             interior = np.zeros_like(band)
             interior[k:-k, k:-k, :] = True
-            perturbed = reference_solve(game, grid, times, acc, perturbation=1e-7)[-1]
+            perturbed = reference_solve(game, grid, [0.0, horizon], acc, perturbation=1e-7)[-1]
             row.update(
-                reference_s=round(ref_s, 3),
-                reference_ns_per_point_step=round(ref_s / steps / grid.size * 1e9, 2),
-                speedup=round(ref_s / ours_s, 2),
+                **timing,
                 max_abs_diff=float(np.abs(ours - ref)[band & interior].max()),
                 max_abs_diff_band_with_edges=float(np.abs(ours - ref)[band].max()),
                 max_abs_diff_all=float(np.abs(ours - ref).max()),
@@ -127,31 +147,14 @@ def unicycle_rows(shape, extent, horizon, accuracies, repeats, with_reference=Tr
 def lagged_rows(shape, extent, horizon, accuracies, repeats, ref_repeats=1) -> list[dict]:
     """The 5-D lagged game against hj_reachability on a small grid, same numerics (its
     partial bounds are the game's, benchmarks.hj_reference.LaggedUnicycle)."""
-    game = hjreach.LaggedUnicycleGame()
-    grid = hjreach.LaggedUnicycleGame.default_grid(shape, extent)
-    times = [0.0, horizon]
     rows = []
-    for acc in accuracies:
-        settings = hjreach.SolverSettings.with_accuracy(acc)
-        ours_s, sol, steps = timed_solve(game, grid, horizon, settings, repeats)
-        reference_solve(game, grid, [0.0, 0.05], acc)
-        ref_s, ref = _best_of(lambda a=acc: reference_solve(game, grid, times, a), ref_repeats)
-        band = np.abs(ref[-1]) < 1
-        row = {
-            **_stamp(),
-            "case": "lagged_unicycle",
-            "accuracy": acc,
-            "grid": "x".join(map(str, shape)),
-            "extent_m": extent,
-            "horizon": horizon,
-            "steps": steps,
-            "ours_s": round(ours_s, 3),
-            "ours_ns_per_point_step": round(ours_s / steps / grid.size * 1e9, 2),
-            "reference_s": round(ref_s, 3),
-            "reference_ns_per_point_step": round(ref_s / steps / grid.size * 1e9, 2),
-            "speedup": round(ref_s / ours_s, 2),
-            "max_abs_diff": float(np.abs(sol["value"].values[-1] - ref[-1])[band].max()),
-        }
+    cases = timed_rows("lagged_unicycle", hjreach.LaggedUnicycleGame, shape, extent, horizon,
+                       accuracies, repeats)  # fmt: skip
+    for game, grid, _, sol, ours_s, row in cases:
+        ref, timing = timed_reference(game, grid, horizon, row["accuracy"], ours_s, row["steps"],
+                                      ref_repeats)  # fmt: skip
+        band = np.abs(ref) < 1
+        row.update(**timing, max_abs_diff=float(np.abs(sol["value"].values[-1] - ref)[band].max()))
         rows.append(row)
         print(row, flush=True)
     return rows

@@ -2,8 +2,9 @@
 
 from hjreach import systems  # noqa: E402,F401  (registers the worked games)
 from hjreach._version import __version__  # noqa: F401
-from hjreach.dynamics import ControlAffineGame, register_system  # noqa: E402
+from hjreach.dynamics import ControlAffineGame  # noqa: E402
 from hjreach.grid import Grid  # noqa: E402
+from hjreach.registry import register_system  # noqa: E402
 from hjreach.sets import Ball, Box  # noqa: E402
 from hjreach.shapes import Cylinder, Rectangle  # noqa: E402
 from hjreach.solver import (  # noqa: E402

@@ -13,11 +13,12 @@ import numpy as np
 
 from hjreach import store
 from hjreach.atomic import save_figure
-from hjreach.dynamics import SYSTEMS, make_system, system_class
+from hjreach.dissipation import DISSIPATIONS
 from hjreach.grid import Grid
 from hjreach.plugins import path_of
+from hjreach.registry import SYSTEMS, make_system, system_class
 from hjreach.shapes import Cylinder
-from hjreach.solver import ACCURACIES, DISSIPATIONS, MODES, SolverSettings, time_to_reach
+from hjreach.solver import ACCURACIES, MODES, SolverSettings, time_to_reach
 
 _OPS = {
     ast.Add: float.__add__,

@@ -18,8 +18,9 @@ import jax.numpy as jnp
 import numpy as np
 import xarray as xr
 
-from hjreach.dynamics import optimal_inputs, system_from_config
+from hjreach.dynamics import optimal_inputs
 from hjreach.grid import Grid
+from hjreach.registry import system_from_config
 from hjreach.sets import Box
 from hjreach.solver import time_to_reach
 

@@ -3,10 +3,11 @@
     dV/dtau = H(x, grad V)            (reachable set at exactly tau)
     dV/dtau = min(0, H(x, grad V))    (reachable tube: within tau)
 
-with the Lax-Friedrichs numerical Hamiltonian H(x, (p- + p+)/2) + alpha . (p+ - p-)/2, TVD
-Runge-Kutta in time and CFL-limited steps. The whole right-hand side is one pure function of
-the value array, so XLA fuses the reconstructions, the Hamiltonian and the dissipation into a
-few passes over memory.
+with one-sided derivatives (`hjreach.schemes`), the Lax-Friedrichs numerical Hamiltonian
+(`hjreach.dissipation`) and TVD Runge-Kutta in time with CFL-limited steps
+(`hjreach.time_integration`). The whole right-hand side is one pure function of the value
+array, so XLA fuses the reconstructions, the Hamiltonian and the dissipation into a few passes
+over memory.
 """
 
 from __future__ import annotations
@@ -23,17 +24,13 @@ import numpy as np
 import xarray as xr
 
 from hjreach._version import __version__
-from hjreach.dynamics import (
-    ControlAffineGame,
-    global_partial_bounds,
-    hamiltonian,
-    local_partial_bounds,
-)
+from hjreach.dissipation import get_dissipation, lax_friedrichs
+from hjreach.dynamics import ControlAffineGame
 from hjreach.grid import Grid
 from hjreach.schemes import SCHEMES, Differences, get_scheme
 from hjreach.shapes import target_values
+from hjreach.time_integration import make_advance
 
-DISSIPATIONS = ("global", "local", "local_local")
 MODES = ("tube", "set")
 # Named like hj_reachability's presets so runs can be set side by side.
 ACCURACIES = {
@@ -61,8 +58,7 @@ class SolverSettings:
         get_scheme(self.scheme)
         if self.integrator not in (1, 2, 3):
             raise ValueError(f"integrator must be 1, 2 or 3 (TVD-RK order), got {self.integrator}")
-        if self.dissipation not in DISSIPATIONS:
-            raise ValueError(f"dissipation {self.dissipation!r} is not one of {DISSIPATIONS}")
+        get_dissipation(self.dissipation)
         if not 0 < self.cfl <= 1:
             raise ValueError(f"cfl must be in (0, 1], got {self.cfl}")
         if self.mode not in MODES:
@@ -130,6 +126,7 @@ def make_rate(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
     """rate(V) -> (dV/dtau, max_x sum_i alpha_i / h_i); the second term sets the CFL step.
     V is stored in storage_order(grid); the game sees its states and costates in its own."""
     scheme = get_scheme(settings.scheme)
+    dissipation = get_dissipation(settings.dissipation)
     order = storage_order(grid)
     where = [order.index(i) for i in range(grid.ndim)]  # storage axis of each game dimension
     grid = grid.permuted(order)
@@ -137,10 +134,9 @@ def make_rate(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
     x = [stored[where[i]] for i in range(grid.ndim)]
     h = [grid.spacings[where[i]] for i in range(grid.ndim)]
     k = scheme.width
-    if settings.dissipation == "global":
-        # The global bound does not depend on the values: alpha and the CFL speed are fixed.
-        global_alpha = global_partial_bounds(game, x)
-        global_speed = jnp.max(jnp.broadcast_to(_speed(global_alpha, h), grid.shape))
+    coefficients = dissipation.coefficients(game, x)
+    if dissipation.fixed:  # alpha needs no derivatives: one CFL speed for the whole solve
+        fixed_speed = jnp.max(jnp.broadcast_to(_speed(coefficients(None, None), h), grid.shape))
 
     def derivatives(values, axis):
         return scheme.derivatives(Differences(grid.padded_differences(values, axis, k), axis, k))
@@ -148,34 +144,11 @@ def make_rate(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
     def rate(values):
         sides = [derivatives(values, a) for a in range(grid.ndim)]
         left, right = zip(*(sides[where[i]] for i in range(grid.ndim)), strict=True)
-        p_mid = [(a + b) / 2 for a, b in zip(left, right, strict=True)]
-        if settings.dissipation == "global":
-            alpha = global_alpha
-        else:
-            lo = [jnp.minimum(a, b) for a, b in zip(left, right, strict=True)]
-            hi = [jnp.maximum(a, b) for a, b in zip(left, right, strict=True)]
-            if settings.dissipation == "local_local":
-                alpha = local_partial_bounds(game, x, lo, hi)
-            else:
-                # Local in the derivative's own dimension, global range in the others.
-                g_lo = [jnp.min(a) for a in lo]
-                g_hi = [jnp.max(b) for b in hi]
-                alpha = [
-                    local_partial_bounds(
-                        game,
-                        x,
-                        [lo[j] if j == i else g_lo[j] for j in range(grid.ndim)],
-                        [hi[j] if j == i else g_hi[j] for j in range(grid.ndim)],
-                    )[i]
-                    for i in range(grid.ndim)
-                ]
-        ham = hamiltonian(game, x, p_mid)
-        for a, l, r in zip(alpha, left, right, strict=True):
-            ham = ham + a * (r - l) / 2
+        ham, alpha = lax_friedrichs(game, x, left, right, coefficients)
         if settings.mode == "tube":
             ham = jnp.minimum(ham, 0.0)
-        if settings.dissipation == "global":
-            return ham, global_speed
+        if dissipation.fixed:
+            return ham, fixed_speed
         return ham, jnp.max(jnp.broadcast_to(_speed(alpha, h), values.shape))
 
     return rate
@@ -186,23 +159,6 @@ def _speed(alpha, spacings):
     return sum(a / h for a, h in zip(alpha, spacings, strict=True))
 
 
-# RK2's straight-line form compiles badly (the first stage's update fused into the second
-# stage's stencil reads, 2-4x slower per stage: 5-D medium 2.5 s -> 0.7 s looped); RK3's
-# does not, and runs 10-35 % faster unrolled than looped (3-D high and very_high)
-LOOPED_ORDERS = (2,)
-#: the TVD Runge-Kutta stages of each order (Shu-Osher): stage k maps (u0, u_k, dt, L(u_k))
-#: to u_(k+1)
-_STAGES = {
-    1: (lambda u0, u, dt, r: u + dt * r,),
-    2: (lambda u0, u, dt, r: u + dt * r, lambda u0, u, dt, r: (u0 + u + dt * r) / 2),
-    3: (
-        lambda u0, u, dt, r: u + dt * r,
-        lambda u0, u, dt, r: 0.75 * u0 + 0.25 * (u + dt * r),
-        lambda u0, u, dt, r: u0 / 3 + 2 / 3 * (u + dt * r),
-    ),
-}
-
-
 # Wider vectors pay off on AVX-512 machines; XLA ignores the hint where the ISA lacks them.
 COMPILER_OPTIONS = {"xla_cpu_prefer_vector_width": "512"}
 
@@ -210,70 +166,12 @@ COMPILER_OPTIONS = {"xla_cpu_prefer_vector_width": "512"}
 @functools.lru_cache(maxsize=8)
 def compiled_advance(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
     """make_advance compiled once per (game, grid, settings), with the CPU options above."""
-    advance = make_advance(game, grid, settings)
+    advance = make_advance(make_rate(game, grid, settings), settings.integrator, settings.cfl)
     spec = jax.ShapeDtypeStruct(grid.permuted(storage_order(grid)).shape, jnp.float32)
     scalar = jax.ShapeDtypeStruct((), jnp.float32)
     lowered = advance.lower(spec, scalar, scalar)
     options = COMPILER_OPTIONS if jax.default_backend() == "cpu" else None
     return lowered.compile(compiler_options=options)
-
-
-def make_advance(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
-    """advance(values, tau, tau_target) -> (values, tau_reached, steps), TVD-RK up to target."""
-    rate = make_rate(game, grid, settings)
-    order, cfl = settings.integrator, settings.cfl
-
-    # TVD-RK stage by stage, unrolled or (LOOPED_ORDERS) one stage per trip of a loop, where
-    # the stencils then read a stored stage value; each stage keeps its own expression.
-    combine = _STAGES[order]
-
-    def rk_step(tau, values, tau_target):
-        remaining = tau_target - tau
-
-        def stage(k, carry):
-            u, dt, cfl_dt = carry
-            r, speed = rate(u)
-            first = k == 0
-            cfl_dt = jnp.where(first, cfl / speed, cfl_dt)
-            dt = jnp.where(first, jnp.minimum(cfl_dt, remaining), dt)
-            if isinstance(k, int):  # unrolled
-                new = combine[k](values, u, dt, r)
-            else:
-                # every stage's update, then a select: elementwise and fused into the rate's
-                # last pass, where lax.switch's conditional cost a pass and copies of the
-                # carry (3-D medium 4.65 -> 3.79 ns per point per step)
-                new = combine[0](values, u, dt, r)
-                for j in range(1, order):
-                    new = jnp.where(k == j, combine[j](values, u, dt, r), new)
-            return new, dt, cfl_dt
-
-        zero = jnp.zeros((), values.dtype)
-        if order in LOOPED_ORDERS:
-            new, dt, cfl_dt = jax.lax.fori_loop(0, order, stage, (values, zero, zero))
-        else:
-            carry = (values, zero, zero)
-            for k in range(order):
-                carry = stage(k, carry)
-            new, dt, cfl_dt = carry
-        # An infinite or NaN speed bound gives no usable step: stop rather than spin.
-        stuck = ~(cfl_dt > 0) | ~jnp.isfinite(cfl_dt)
-        return jnp.where(cfl_dt >= remaining, tau_target, tau + dt), new, stuck
-
-    @jax.jit
-    def advance(values, tau, tau_target):
-        """(values, tau reached, steps); tau reached < tau_target means the step broke down."""
-
-        def body(carry):
-            t, v, n, _ = carry
-            t, v, stuck = rk_step(t, v, tau_target)
-            return t, v, n + 1, stuck
-
-        t, values, steps, _ = jax.lax.while_loop(
-            lambda c: (c[0] < tau_target) & ~c[3], body, (tau, values, jnp.int32(0), False)
-        )
-        return values, t, steps
-
-    return advance
 
 
 def solve(

@@ -33,7 +33,7 @@ from core.atomic import save_figure, write_text  # noqa: E402
 from core.checks import ConfigError  # noqa: E402
 from core.value_tube import make_game  # noqa: E402
 from hjreach import store  # noqa: E402
-from hjreach.solver import DISSIPATIONS  # noqa: E402
+from hjreach.dissipation import DISSIPATIONS  # noqa: E402
 from learning.cli import OneLineParser  # noqa: E402
 from learning.eval.evaluate import write_netcdf  # noqa: E402
 from learning.world.env import WorldConfig  # noqa: E402

@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 
 import hjreach
-from hjreach.dynamics import global_partial_bounds, hamiltonian, local_partial_bounds
+from hjreach.dissipation import global_partial_bounds, local_partial_bounds
+from hjreach.dynamics import hamiltonian
 
 GAMES = [hjreach.RelativeUnicycleGame(), hjreach.HolonomicGame()]
 

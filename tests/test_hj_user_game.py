@@ -14,42 +14,26 @@ import numpy as np
 import pytest
 
 from hjreach import HolonomicGame, register_system, store
-from hjreach.dynamics import system_from_config
 from hjreach.policy import GamePolicy
+from hjreach.registry import system_from_config
 
 USER_GAMES = textwrap.dedent(
     """
     from dataclasses import dataclass
 
-    from hjreach import Ball, ControlAffineGame, Cylinder, HolonomicGame
+    from hjreach import HolonomicGame
 
 
     @dataclass(frozen=True)
-    class SlowChase(ControlAffineGame):
-        "Simple motion, in a user's file: pursuer speed b, evader speed a < b."
-        pursuer_speed: float = 1.0
+    class SlowChase(HolonomicGame):
+        "Simple motion, in a user's file, with an evader at a quarter of the pursuer's speed."
         evader_speed: float = 0.25
-        capture_radius: float = 0.5
 
         name = "slow_chase"
-        state_names = ("x", "y")
 
-        def control_matrix(self, x):
-            return [[-1.0, 0.0], [0.0, -1.0]]
-
-        def disturbance_matrix(self, x):
-            return [[1.0, 0.0], [0.0, 1.0]]
-
-        @property
-        def control_set(self):
-            return Ball((0.0, 0.0), self.pursuer_speed)
-
-        @property
-        def disturbance_set(self):
-            return Ball((0.0, 0.0), self.evader_speed)
-
-        def default_target(self):
-            return Cylinder(center=(0.0, 0.0), radius=self.capture_radius, dims=(0, 1))
+        @classmethod
+        def default_grid(cls):  # a user's game need not have one
+            raise NotImplementedError
 
 
     @dataclass(frozen=True)

@@ -6,7 +6,8 @@ from dataclasses import dataclass
 import pytest
 
 import hjreach
-from hjreach.dynamics import ControlAffineGame, system_from_config
+from hjreach.dynamics import ControlAffineGame
+from hjreach.registry import system_from_config
 
 GAME = hjreach.RelativeUnicycleGame()
 
@@ -70,31 +71,40 @@ def test_settings_errors():
 
 @hjreach.register_system
 @dataclass(frozen=True)
-class SingularDrift(ControlAffineGame):
-    """x' = 1/x: infinite speed at the grid's centre node."""
+class Race(ControlAffineGame):
+    """The README's example of a user system in twenty lines: a 1-d race where the pursuer is
+    faster."""
 
-    name = "singular_drift_test"
-    state_names = ("x",)
-
-    def drift(self, x):
-        return [1.0 / x[0]]
+    name = "race_test"
+    state_names = ("gap",)
 
     def control_matrix(self, x):
-        return [[0.0]]
+        return [[-1.0]]
 
     def disturbance_matrix(self, x):
-        return [[0.0]]
+        return [[1.0]]
 
     @property
     def control_set(self):
-        return hjreach.Box((-1.0,), (1.0,))
+        return hjreach.Box((0.0,), (2.0,))
 
     @property
     def disturbance_set(self):
-        return hjreach.Box((-1.0,), (1.0,))
+        return hjreach.Box((0.0,), (1.0,))
 
     def default_target(self):
         return hjreach.Rectangle((-0.5,), (0.5,), (0,))
+
+
+@hjreach.register_system
+@dataclass(frozen=True)
+class SingularDrift(Race):
+    """The race with x' = 1/x added: infinite speed at the grid's centre node."""
+
+    name = "singular_drift_test"
+
+    def drift(self, x):
+        return [1.0 / x[0]]
 
 
 def test_non_finite_values_stop_the_solve_with_the_cause():
@@ -104,31 +114,7 @@ def test_non_finite_values_stop_the_solve_with_the_cause():
 
 
 def test_a_user_system_in_twenty_lines_solves():
-    """The README's example: a 1-d race where the pursuer is faster."""
-
-    @hjreach.register_system
-    @dataclass(frozen=True)
-    class Race(ControlAffineGame):
-        name = "race_test"
-        state_names = ("gap",)
-
-        def control_matrix(self, x):
-            return [[-1.0]]
-
-        def disturbance_matrix(self, x):
-            return [[1.0]]
-
-        @property
-        def control_set(self):
-            return hjreach.Box((0.0,), (2.0,))
-
-        @property
-        def disturbance_set(self):
-            return hjreach.Box((0.0,), (1.0,))
-
-        def default_target(self):
-            return hjreach.Rectangle((-0.5,), (0.5,), (0,))
-
+    """Race, the README's example, solves."""
     grid = hjreach.Grid((-4.0,), (4.0,), (81,), (False,), ("gap",))
     sol = hjreach.solve(Race(), grid, [0, 1, 2], progress=False)
     ttr = hjreach.time_to_reach(sol)

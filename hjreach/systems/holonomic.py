@@ -7,16 +7,14 @@ V(x, tau) = |x| - r - (b - a) tau, which the tests use as an oracle.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-from hjreach.dynamics import ControlAffineGame, register_system
+from hjreach.dynamics import ControlAffineGame
 from hjreach.grid import Grid
+from hjreach.registry import system
 from hjreach.sets import Ball
 from hjreach.shapes import Cylinder
 
 
-@register_system
-@dataclass(frozen=True)
+@system
 class HolonomicGame(ControlAffineGame):
     pursuer_speed: float = 1.0
     evader_speed: float = 0.5

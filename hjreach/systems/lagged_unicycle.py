@@ -14,12 +14,11 @@ As tau -> 0 the velocity follows the command at once and the game becomes the 3-
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import jax.numpy as jnp
 
-from hjreach.dynamics import register_system
 from hjreach.grid import Grid
+from hjreach.registry import system
 from hjreach.systems.relative_unicycle import RelativeUnicycleGame
 
 # A quadruped's walking controller tracks a velocity step with a time constant of a few tenths
@@ -28,8 +27,7 @@ from hjreach.systems.relative_unicycle import RelativeUnicycleGame
 LEGGED_TAU = 0.3
 
 
-@register_system
-@dataclass(frozen=True)
+@system
 class LaggedUnicycleGame(RelativeUnicycleGame):
     """RelativeUnicycleGame's bounds, sets and target, with the pursuer's velocity as state."""
 

@@ -9,18 +9,17 @@ theta_e - theta_p. The pursuer (control, minimiser) commands (v_p, w_p); the eva
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import jax.numpy as jnp
 
-from hjreach.dynamics import ControlAffineGame, register_system
+from hjreach.dynamics import ControlAffineGame
 from hjreach.grid import Grid
+from hjreach.registry import system
 from hjreach.sets import Box
 from hjreach.shapes import Cylinder
 
 
-@register_system
-@dataclass(frozen=True)
+@system
 class RelativeUnicycleGame(ControlAffineGame):
     pursuer_v_min: float = 0.0
     pursuer_v_max: float = 3.0
