@@ -51,7 +51,7 @@ def _nanmean(a) -> float:
     return float(np.nanmean(a)) if np.isfinite(a).any() else math.nan
 
 
-def main(argv=None) -> int:
+def parse_args(argv=None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(prog="python -m benchmarks.learning")
     ap.add_argument("--preset", default="quick")
     ap.add_argument("--seed", type=int, default=0)
@@ -61,21 +61,28 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=Path, default=Path("cache/benchmarks/learning"))
     ap.add_argument("--results", type=Path, default=RESULTS)
     ap.add_argument("--no-game", action="store_true", help="skip the game evader")
-    args = ap.parse_args(argv)
-    torch.set_num_threads(1)
-    n = args.ics
-    res: dict = {"machine": machine(), "preset": args.preset, "seed": args.seed, "n_ic": n}
-    log = lambda msg: print(msg, file=sys.stderr, flush=True)  # noqa: E731
+    return ap.parse_args(argv)
 
-    # 1. clairvoyant bound of the random evader's realised paths on the evaluation ICs
+
+def log(msg: str) -> None:
+    print(msg, file=sys.stderr, flush=True)
+
+
+def clairvoyant_bound(n: int) -> tuple[np.ndarray, dict]:
+    """1. The clairvoyant bound of the random evader's realised paths on the evaluation ICs."""
     t = time.perf_counter()
     cv = evaluate(["pure-pursuit"], ["random"], n, 0, sensing=None, clairvoyant=True)
     bound = cv.clairvoyant_time.sel(evader="random").values
-    res["clairvoyant_mean_time"] = _nanmean(bound)
-    res["clairvoyant_s"] = time.perf_counter() - t
-    log(f"clairvoyant bound: mean {res['clairvoyant_mean_time']:.2f} s")
+    return bound, {
+        "clairvoyant_mean_time": _nanmean(bound),
+        "clairvoyant_s": time.perf_counter() - t,
+    }
 
-    # 2. the lookahead teacher vs random, probed on the ICs while it trains
+
+def train_teacher_target(args, bound: np.ndarray) -> tuple[dict, Path, dict]:
+    """2. The lookahead teacher vs random, probed on the ICs while it trains: its training
+    result, its run directory and the minutes to the targets (its curves written)."""
+    n = args.ics
     tcfg = TeacherConfig.from_preset(
         args.preset,
         evader="random",
@@ -104,20 +111,36 @@ def main(argv=None) -> int:
         if r["eval_capture_rate"] >= CAPTURE_TARGET and r["eval_clairvoyant_ratio"] <= RATIO_TARGET
     ]
     hit99 = [r for r in probes if r["eval_capture_rate"] >= CAPTURE_TARGET]
-    res["teacher_train_minutes"] = hist[-1]["wall_s"] / 60
-    res["teacher_iterations"] = hist[-1]["iteration"]
-    res["teacher_env_steps"] = hist[-1]["env_steps"]
-    res["minutes_to_target"] = hit[0]["wall_s"] / 60 if hit else None
-    res["minutes_to_99_capture"] = hit99[0]["wall_s"] / 60 if hit99 else None
     curves.plot_curves(
         {"lookahead teacher vs random": hist},
         args.results / "learning_teacher_curves.png",
         ("reward", "capture_rate", "eval_capture_rate", "eval_clairvoyant_ratio", "value_loss"),
     )
-    log(f"teacher: {res['teacher_train_minutes']:.1f} min, target at {res['minutes_to_target']}")
+    return (
+        tres,
+        teacher_dir,
+        {
+            "teacher_train_minutes": hist[-1]["wall_s"] / 60,
+            "teacher_iterations": hist[-1]["iteration"],
+            "teacher_env_steps": hist[-1]["env_steps"],
+            "minutes_to_target": hit[0]["wall_s"] / 60 if hit else None,
+            "minutes_to_99_capture": hit99[0]["wall_s"] / 60 if hit99 else None,
+        },
+    )
 
-    # 3. the final teacher on the ICs: random (with the bound), dubins, straight, game (HJI)
-    policy = tres["policy"]
+
+def _capture_and_time(sel, key: str, ev: str) -> dict:
+    """{key}_capture_rate_{ev} and {key}_mean_time_to_capture_{ev} of one pursuer x evader."""
+    return {
+        f"{key}_capture_rate_{ev}": float(sel.captured.mean()),
+        f"{key}_mean_time_to_capture_{ev}": _nanmean(sel.time_to_capture),
+    }
+
+
+def measure_teacher(policy, bound: np.ndarray, n: int, game: bool) -> tuple[dict, list[str]]:
+    """3. The final teacher on the ICs: random (with the bound), dubins, straight and (game)
+    the game evader with the HJI optimum per IC -> its numbers and its tables."""
+    res: dict = {}
     teacher = ("lookahead-teacher", lambda: TeacherPursuer(policy))
     final = evaluate([teacher], ["random", "dubins", "straight"], n, 0, sensing=None)
     sel = final.sel(pursuer="lookahead-teacher", evader="random")
@@ -129,46 +152,52 @@ def main(argv=None) -> int:
         bound[np.isfinite(ttc)]
     )
     for ev in ("dubins", "straight"):
-        s = final.sel(pursuer="lookahead-teacher", evader=ev)
-        res[f"teacher_capture_rate_{ev}"] = float(s.captured.mean())
-        res[f"teacher_mean_time_to_capture_{ev}"] = _nanmean(s.time_to_capture)
+        res |= _capture_and_time(final.sel(pursuer="lookahead-teacher", evader=ev), "teacher", ev)
     tables = ["### Teacher (true state)", summary(final)]
-    if not args.no_game:
+    if game:
         t = time.perf_counter()
         g = evaluate([teacher, "game"], ["game"], n, 0, sensing=None, hji=True)
         res["game_eval_s"] = time.perf_counter() - t
         for p, key in (("lookahead-teacher", "teacher"), ("game", "hji_pursuer")):
             s = g.sel(pursuer=p, evader="game")
-            res[f"{key}_capture_rate_game"] = float(s.captured.mean())
-            res[f"{key}_mean_time_to_capture_game"] = _nanmean(s.time_to_capture)
+            res |= _capture_and_time(s, key, "game")
             res[f"{key}_median_ratio_to_hji_game"] = float(np.nanmedian(s.ratio_to_hji.values))
         res["hji_mean_time_game"] = _nanmean(g.hji_time)
         tables += ["### Against the game evader (HJI optimum per IC)", summary(g)]
-    log(json.dumps({k: v for k, v in res.items() if "capture" in k}))
+    return res, tables
 
-    # 4. the partial-observation student of that teacher, DAgger for <= student_minutes
+
+def train_student_target(args, teacher_dir: Path) -> tuple[dict, dict]:
+    """4a. The partial-observation DAgger student of that teacher for <= student_minutes: its
+    training result and its minutes to 97 % capture (its curves written)."""
     scfg = StudentConfig.from_preset(
         args.preset,
         teacher=str(teacher_dir / "checkpoint.pt"),
         mode="partial",
         seed=args.seed,
-        eval_ics=n,
+        eval_ics=args.ics,
         max_minutes=args.student_minutes,
         device=args.device,
     )
     sres = train_student(scfg, args.runs / f"student-partial-random-s{args.seed}", resume=False)
-    shist = sres["student"], sres["history"]
-    res["student_train_minutes"] = shist[1][-1]["wall_s"] / 60
-    res["student_iterations"] = shist[1][-1]["iteration"]
-    s_probes = [r for r in shist[1] if "eval_capture_rate" in r]
+    hist = sres["history"]
+    s_probes = [r for r in hist if "eval_capture_rate" in r]
     s_hit = [r for r in s_probes if r["eval_capture_rate"] >= 0.97]
-    res["student_minutes_to_97_capture"] = s_hit[0]["wall_s"] / 60 if s_hit else None
     curves.plot_curves(
-        {"partial student vs random": shist[1]},
+        {"partial student vs random": hist},
         args.results / "learning_student_curves.png",
         ("capture_rate", "eval_capture_rate", "action_loss", "latent_loss"),
     )
-    student = sres["student"]
+    return sres, {
+        "student_train_minutes": hist[-1]["wall_s"] / 60,
+        "student_iterations": hist[-1]["iteration"],
+        "student_minutes_to_97_capture": s_hit[0]["wall_s"] / 60 if s_hit else None,
+    }
+
+
+def measure_student(student, n: int) -> tuple[dict, list[str]]:
+    """4b. The student against pure pursuit on the same KF estimate vs random, dubins and
+    straight -> its numbers and its table."""
     se = evaluate(
         [("partial-student", lambda: StudentPursuer(student)), "pure-pursuit-kf"],
         ["random", "dubins", "straight"],
@@ -176,14 +205,14 @@ def main(argv=None) -> int:
         0,
         sensing=SensingConfig(),
     )
-    res["student_capture_rate"] = float(
-        se.captured.sel(pursuer="partial-student", evader="random").mean()
-    )
+    res: dict = {
+        "student_capture_rate": float(
+            se.captured.sel(pursuer="partial-student", evader="random").mean()
+        )
+    }
     for ev in ("random", "dubins", "straight"):
         for p, key in (("partial-student", "student"), ("pure-pursuit-kf", "pure_pursuit_kf")):
-            s = se.sel(pursuer=p, evader=ev)
-            res[f"{key}_capture_rate_{ev}"] = float(s.captured.mean())
-            res[f"{key}_mean_time_to_capture_{ev}"] = _nanmean(s.time_to_capture)
+            res |= _capture_and_time(se.sel(pursuer=p, evader=ev), key, ev)
         res[f"student_beats_pure_pursuit_kf_{ev}"] = bool(
             res[f"student_capture_rate_{ev}"] > res[f"pure_pursuit_kf_capture_rate_{ev}"]
             or (
@@ -192,9 +221,12 @@ def main(argv=None) -> int:
                 < res[f"pure_pursuit_kf_mean_time_to_capture_{ev}"]
             )
         )
-    tables += ["### Partial-observation student vs pure pursuit on the KF estimate", summary(se)]
+    return res, ["### Partial-observation student vs pure pursuit on the KF estimate", summary(se)]
 
-    met = {
+
+def targets(res: dict) -> dict[str, bool]:
+    """The issue 4 targets, met or not."""
+    return {
         "teacher >= 99 % capture": res["capture_rate"] >= CAPTURE_TARGET,
         "teacher mean t within 1.15x clairvoyant": res["clairvoyant_ratio"] <= RATIO_TARGET,
         "target reached within 3 min": res["minutes_to_target"] is not None
@@ -205,8 +237,10 @@ def main(argv=None) -> int:
             for ev in ("random", "dubins", "straight")
         },
     }
-    res["targets"] = met
-    write_text(args.results / "learning.json", json.dumps(res, indent=2) + "\n")
+
+
+def markdown(res: dict, tables: list[str], args) -> str:
+    n = res["n_ic"]
     fmt = lambda v: "n/a" if v is None else f"{v:.2f}"  # noqa: E731
     md = [
         "# Learning benchmark",
@@ -236,10 +270,39 @@ def main(argv=None) -> int:
             f"| teacher median t / t_HJI vs game | {res['teacher_median_ratio_to_hji_game']:.2f} |",
         ]
     md += ["", "## Targets", "", "| target | met |", "|---|---|"]
-    md += [f"| {k} | {'yes' if v else 'no'} |" for k, v in met.items()]
+    md += [f"| {k} | {'yes' if v else 'no'} |" for k, v in res["targets"].items()]
     md += ["", *[x for tab in tables for x in (tab, "")]]
-    write_text(args.results / "learning.md", "\n".join(md))
-    print("\n".join(md))
+    return "\n".join(md)
+
+
+def write_report(res: dict, tables: list[str], args) -> str:
+    """results/.../learning.json and learning.md -> the Markdown."""
+    write_text(args.results / "learning.json", json.dumps(res, indent=2) + "\n")
+    md = markdown(res, tables, args)
+    write_text(args.results / "learning.md", md)
+    return md
+
+
+def main(argv=None) -> int:
+    args = parse_args(argv)
+    torch.set_num_threads(1)
+    n = args.ics
+    res: dict = {"machine": machine(), "preset": args.preset, "seed": args.seed, "n_ic": n}
+    bound, numbers = clairvoyant_bound(n)
+    res |= numbers
+    log(f"clairvoyant bound: mean {res['clairvoyant_mean_time']:.2f} s")
+    tres, teacher_dir, numbers = train_teacher_target(args, bound)
+    res |= numbers
+    log(f"teacher: {res['teacher_train_minutes']:.1f} min, target at {res['minutes_to_target']}")
+    numbers, tables = measure_teacher(tres["policy"], bound, n, game=not args.no_game)
+    res |= numbers
+    log(json.dumps({k: v for k, v in res.items() if "capture" in k}))
+    sres, numbers = train_student_target(args, teacher_dir)
+    res |= numbers
+    numbers, student_tables = measure_student(sres["student"], n)
+    res |= numbers
+    res["targets"] = targets(res)
+    print(write_report(res, tables + student_tables, args))
     return 0
 
 

@@ -1,4 +1,5 @@
-"""PPO teacher: it learns (beats its own random initial policy) and its pieces are sound."""
+"""PPO (learning.training.ppo) and the teacher on it: it learns (beats its own random initial
+policy) and its pieces are sound."""
 
 import math
 
@@ -6,7 +7,7 @@ import numpy as np
 import torch
 
 from learning.agents.networks import ActorCritic, NetConfig
-from learning.training.ppo import gaussian_log_prob
+from learning.training.ppo import gaussian_log_prob, grad_norm
 from learning.training.storage import RolloutStorage
 from learning.training.teacher import TeacherConfig, greedy_episodes, train
 from learning.world.episodes import capture_stats
@@ -82,6 +83,31 @@ def test_the_actor_step_is_clipped_apart_from_the_critics():
     n_actor = sum(p.numel() for n, p in policy.named_parameters() if not n.startswith("critic."))
     torch.testing.assert_close(grads["separate"], torch.tensor(1e-3 * n_actor**0.5))  # unclipped
     assert grads["global"] < 1e-2 * grads["separate"]
+
+
+def test_a_grad_norm_observer_sees_every_step_before_the_clip_and_changes_nothing(tmp_path):
+    torch.set_num_threads(1)
+    cfg = TeacherConfig.from_preset("smoke", num_envs=16, iterations=2, eval_every=0)
+    seen = []
+    observed = train(cfg, tmp_path / "observed", progress=False,
+                     on_grad_norms=lambda a, c: seen.append((a, c)))  # fmt: skip
+    plain = train(cfg, tmp_path / "plain", progress=False)
+    p = cfg.ppo
+    assert len(seen) == cfg.iterations * p.epochs * p.minibatches
+    assert all(a > 0 for a, _ in seen)  # (the clipped value loss can leave the critic's at 0)
+    assert max(c for _, c in seen) > p.max_grad_norm  # the critic's, before its clip
+    mine, theirs = observed["policy"].state_dict(), plain["policy"].state_dict()
+    assert all(torch.equal(mine[k], theirs[k]) for k in theirs)
+
+
+def test_grad_norm_is_the_norm_that_torch_clips():
+    params = [torch.nn.Parameter(torch.randn(3, 4)), torch.nn.Parameter(torch.randn(5))]
+    params.append(torch.nn.Parameter(torch.randn(2)))  # no gradient: left out
+    for q in params[:2]:
+        q.grad = torch.randn_like(q)
+    total = torch.nn.utils.clip_grad_norm_(params, 1e9)
+    torch.testing.assert_close(grad_norm(params), float(total))
+    assert grad_norm(params[2:]) == 0.0
 
 
 def test_gaussian_log_prob_matches_torch_distributions():

@@ -1,9 +1,11 @@
-"""learning.adapters.rsl_rl: the world behind rsl-rl-lib's VecEnv (observation groups, time-outs, the
-episode clocks), and rsl_rl's own PPO (OnPolicyRunner) training on it."""
+"""learning.adapters.rsl_rl: the world behind rsl-rl-lib's VecEnv (observation groups, time-outs,
+the episode clocks), rsl_rl's own PPO (OnPolicyRunner) training on it, and the variants of its
+PPO that benchmarks.ppo_peers compares."""
 
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import io
 
 import pytest
@@ -15,8 +17,18 @@ TensorDict = pytest.importorskip("tensordict").TensorDict
 from rsl_rl.env import VecEnv  # noqa: E402
 from rsl_rl.runners import OnPolicyRunner  # noqa: E402
 
-from learning.adapters.rsl_rl import LookaheadNet, RslRlPursuer, RslRlVecEnv, runner_config  # noqa: E402
+from learning.adapters.rsl_rl import (  # noqa: E402
+    GlobalClipPPO,
+    LookaheadNet,
+    NoBootstrapPPO,
+    RslRlPursuer,
+    RslRlVecEnv,
+    SmallInitMLP,
+    StepClipPPO,
+    runner_config,
+)
 from learning.training import loop  # noqa: E402
+from learning.training.ppo import grad_norm  # noqa: E402
 from learning.training.teacher import TeacherConfig  # noqa: E402
 from learning.world.env import WorldConfig  # noqa: E402
 from learning.world.features import TeacherObs  # noqa: E402
@@ -137,3 +149,69 @@ def test_the_adapter_refuses_worlds_it_cannot_serve():
         RslRlVecEnv(world=WorldConfig(num_envs=2, auto_reset=False))
     with pytest.raises(ValueError, match="future_steps"):
         RslRlVecEnv(world=WorldConfig(num_envs=2, future_steps=0))
+
+
+def small_runner(seed: int = 0, **options) -> OnPolicyRunner:
+    """rsl_rl's runner (16-unit networks, 16 envs) of runner_config(**options)."""
+    torch.set_num_threads(1)
+    cfg = TeacherConfig.from_preset("smoke", evader="random", arch="lookahead", num_envs=16)
+    cfg = dataclasses.replace(cfg, net=dataclasses.replace(cfg.net, actor_hidden=(16, 16),
+                                                           critic_hidden=(16, 16)))  # fmt: skip
+    rc = runner_config(cfg, **options)
+    torch.manual_seed(seed)
+    env = RslRlVecEnv(num_envs=16, seed=1)
+    with contextlib.redirect_stdout(io.StringIO()):
+        return OnPolicyRunner(env, rc, log_dir=None, device="cpu")
+
+
+def test_step_clip_ppo_is_rsl_rls_step_bitwise_and_shows_the_norms_before_the_clip():
+    plain = small_runner()
+    plain.learn(2)  # its action noise comes from the global RNG: one run after the other
+    observed = small_runner(algorithm=StepClipPPO)
+    seen = []
+    observed.alg.on_grad_norms = lambda a, c: seen.append((a, c))
+    observed.learn(2)
+    alg = plain.alg
+    assert len(seen) == 2 * alg.num_learning_epochs * alg.num_mini_batches
+    assert all(a > 0 for a, _ in seen)  # (the clipped value loss can leave the critic's at 0)
+    assert max(c for _, c in seen) > observed.alg.clip_max_norm  # unclipped: the critic's grows
+    for mine, theirs in ((observed.alg.actor, alg.actor), (observed.alg.critic, alg.critic)):
+        for p, q in zip(mine.state_dict().values(), theirs.state_dict().values(), strict=True):
+            assert torch.equal(p, q)
+
+
+def test_the_clips_of_the_ppo_variants():
+    for algorithm, groups in ((StepClipPPO, "apart"), (GlobalClipPPO, "together")):
+        alg = small_runner(algorithm=algorithm).alg
+        for p in [*alg.actor.parameters(), *alg.critic.parameters()]:
+            p.grad = torch.full_like(p, 10.0)
+        alg.clip()
+        actor, critic = grad_norm(alg.actor.parameters()), grad_norm(alg.critic.parameters())
+        if groups == "apart":
+            torch.testing.assert_close((actor, critic), (1.0, 1.0), rtol=1e-4, atol=0)
+        else:
+            torch.testing.assert_close((actor**2 + critic**2) ** 0.5, 1.0, rtol=1e-4, atol=0)
+
+
+def test_no_bootstrap_ppo_keeps_time_outs_terminal():
+    stored = {}
+    for name, algorithm in (("rsl_rl", "PPO"), ("no-bootstrap", NoBootstrapPPO)):
+        runner = small_runner(algorithm=algorithm)
+        alg, obs, n = runner.alg, runner.env.get_observations(), runner.env.num_envs
+        with torch.no_grad():
+            alg.act(obs)
+        ones = torch.ones(n, dtype=torch.bool)
+        alg.process_env_step(obs, torch.zeros(n), ones, {"time_outs": ones, "log": {}})
+        stored[name] = alg.storage.rewards[0].squeeze(-1)
+    assert (stored["rsl_rl"] != 0).all()  # gamma V(s)
+    assert (stored["no-bootstrap"] == 0).all()
+
+
+def test_the_runner_configs_small_init_actor_and_out_gain():
+    mlp = small_runner(actor="small-init").alg.get_policy().mlp
+    assert isinstance(mlp, SmallInitMLP) and mlp.output_layer.weight.abs().max() < 0.01
+    mine = small_runner(actor="lookahead").alg.get_policy().mlp.output_layer.weight
+    default = small_runner(actor="lookahead", out_gain=1.0).alg.get_policy().mlp.output_layer
+    torch.testing.assert_close(default.weight * 0.01, mine)  # the same draws, scaled
+    with pytest.raises(ValueError, match="out_gain"):
+        runner_config(actor="mlp", out_gain=1.0)

@@ -20,8 +20,13 @@ Observation groups (the lookahead teacher's inputs, learning.world.features.Teac
 Actions: the box [-1, 1]^2, mapped by ActionScale onto the pursuer's [v, w] (clipped there,
 like our PPO: the log-probability is that of the unclipped sample). Rewards: the world's.
 Dones: capture or the time limit; extras["time_outs"]: the time limit *without* a capture, so
-rsl_rl bootstraps those (our PPO treats both as terminal: its critic sees the time-to-go).
+rsl_rl bootstraps those (as our PPO does with PPOConfig.bootstrap_timeouts).
 The world resets finished environments itself; no "final_obs" is given (PPO does not need it).
+
+Variants of rsl_rl's PPO for benchmarks.ppo_peers (each moves it one step towards our former
+PPO; an "algorithm" / network class_name of runner_config): StepClipPPO (rsl_rl's, with an
+observer of the gradient norms before its clip), GlobalClipPPO, NoBootstrapPPO,
+GlobalClipNoBootstrapPPO and SmallInitMLP.
 
 Requires rsl-rl-lib (>= 5) and tensordict; importing this module without them fails with a clear
 ImportError.
@@ -30,12 +35,15 @@ ImportError.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import torch
 from torch import Tensor, nn
 
 try:
+    from rsl_rl.algorithms import PPO
     from rsl_rl.env import VecEnv
+    from rsl_rl.modules import MLP
     from tensordict import TensorDict
 except ImportError as e:  # pragma: no cover - depends on the environment
     raise ImportError(
@@ -44,6 +52,7 @@ except ImportError as e:  # pragma: no cover - depends on the environment
 
 from learning.agents.base import Pursuer
 from learning.agents.networks import ACTION_DIM, mlp
+from learning.training.ppo import GradNorms, grad_norm
 from learning.world.env import PursuitEvasionEnv, WorldConfig
 from learning.world.features import REL_DIM, ActionScale, TeacherObs
 
@@ -170,9 +179,75 @@ class LookaheadNet(nn.Module):
         return self.head(torch.cat((x[..., :REL_DIM], self.encoder(x[..., REL_DIM:])), -1))
 
 
-def runner_config(cfg=None, *, actor: str = "mlp") -> dict:
+class SmallInitMLP(MLP):
+    """rsl_rl's MLP with the last layer scaled by 0.01 (our init): a `network_cfg` class."""
+
+    def __init__(self, input_dim, output_dim, hidden_dims, activation="elu"):
+        super().__init__(input_dim, output_dim, hidden_dims, activation)
+        with torch.no_grad():
+            self.output_layer.weight.mul_(0.01)
+            self.output_layer.bias.zero_()
+
+
+class StepClipPPO(PPO):
+    """rsl_rl's PPO with its grad-norm clip moved into the optimiser's step: `clip` (rsl_rl's:
+    actor and critic apart, to max_grad_norm; a subclass may change it) runs there, after
+    `on_grad_norms` (learning.training.ppo.GradNorms; set it on runner.alg) has seen the
+    actor's and critic's norms. rsl_rl's own clips then run with max_grad_norm = inf, which
+    leaves the gradients as they are (x 1.0): with `clip` as it is, the step is rsl_rl's."""
+
+    on_grad_norms: GradNorms | None = None
+
+    def __init__(self, *args, **kw):
+        super().__init__(*args, **kw)
+        self.clip_max_norm, self.max_grad_norm = self.max_grad_norm, math.inf
+        step = self.optimizer.step
+
+        def clipped_step(*a, **k):
+            if self.on_grad_norms is not None:
+                self.on_grad_norms(
+                    grad_norm(self.actor.parameters()), grad_norm(self.critic.parameters())
+                )
+            self.clip()
+            return step(*a, **k)
+
+        self.optimizer.step = clipped_step
+
+    def clip(self) -> None:
+        nn.utils.clip_grad_norm_(self.actor.parameters(), self.clip_max_norm)
+        nn.utils.clip_grad_norm_(self.critic.parameters(), self.clip_max_norm)
+
+
+class GlobalClipPPO(StepClipPPO):
+    """rsl_rl's PPO with one grad-norm clip over actor and critic together (our former PPO's,
+    PPOConfig.grad_clip="global")."""
+
+    def clip(self) -> None:
+        params = [p for g in self.optimizer.param_groups for p in g["params"]]
+        nn.utils.clip_grad_norm_(params, self.clip_max_norm)
+
+
+class NoBootstrapPPO(PPO):
+    """rsl_rl's PPO with time-outs terminal (our former PPO's, bootstrap_timeouts=False: its
+    critic sees the time-to-go)."""
+
+    def process_env_step(self, obs, rewards, dones, extras):
+        extras = {k: v for k, v in extras.items() if k != "time_outs"}
+        return super().process_env_step(obs, rewards, dones, extras)
+
+
+class GlobalClipNoBootstrapPPO(GlobalClipPPO, NoBootstrapPPO):
+    """Both: one global clip and time-outs terminal."""
+
+
+ACTORS = ("mlp", "lookahead", "small-init")  # runner_config's actor networks
+
+
+def runner_config(cfg=None, *, actor: str = "mlp", out_gain: float | None = None,
+                  algorithm="PPO") -> dict:  # fmt: skip
     """An rsl-rl-lib 6.1 OnPolicyRunner config with the hyperparameters and network sizes of a
-    TeacherConfig (default: the quick lookahead teacher vs random).
+    TeacherConfig (default: the quick lookahead teacher vs random). algorithm: rsl_rl's PPO
+    or a class of it (GlobalClipPPO, ...); out_gain: LookaheadNet's (actor "lookahead").
 
     Matched exactly: steps per env, epochs, minibatches, clip, gamma, lambda, lr and its
     adaptive-KL schedule (target, x1.5 steps, bounds 1e-5..1e-2), value coefficient, clipped
@@ -183,7 +258,8 @@ def runner_config(cfg=None, *, actor: str = "mlp") -> dict:
       - actor: "mlp" (default) is rsl_rl's MLPModel of the teacher's actor_hidden on the whole
         36-d input, not our lookahead encoder E* (future -> encoder_hidden -> latent_dim) +
         actor MLP on [rel, latent]; "lookahead" plugs LookaheadNet in (our layout and small
-        last-layer init) through rsl_rl's network_cfg;
+        last-layer init) through rsl_rl's network_cfg, "small-init" SmallInitMLP (rsl_rl's MLP
+        with our small last-layer init);
       - weight init: PyTorch's default everywhere (ours scales the actor's last layer by 0.01);
       - normaliser: updated after each update from the rollout (ours before each step), and
         (x - mean) / (std + 1e-2) vs ours (x - mean) / sqrt(var + 1e-2);
@@ -193,8 +269,10 @@ def runner_config(cfg=None, *, actor: str = "mlp") -> dict:
         from learning.training.teacher import TeacherConfig
 
         cfg = TeacherConfig.from_preset("quick", evader="random", arch="lookahead")
-    if actor not in ("mlp", "lookahead"):
-        raise ValueError(f"runner_config: actor = {actor!r} is not 'mlp' or 'lookahead'")
+    if actor not in ACTORS:
+        raise ValueError(f"runner_config: actor = {actor!r} is not one of {', '.join(ACTORS)}")
+    if out_gain is not None and actor != "lookahead":
+        raise ValueError(f"runner_config: out_gain is LookaheadNet's, not actor {actor!r}'s")
     p, net = cfg.ppo, cfg.net
     actor_cfg = {
         "class_name": "MLPModel",
@@ -214,13 +292,20 @@ def runner_config(cfg=None, *, actor: str = "mlp") -> dict:
             "encoder_hidden": list(net.encoder_hidden),
             "latent_dim": net.latent_dim,
         }
+        if out_gain is not None:
+            actor_cfg["network_cfg"]["out_gain"] = out_gain
+    elif actor == "small-init":
+        actor_cfg["network_cfg"] = {
+            "class_name": "learning.adapters.rsl_rl:SmallInitMLP",
+            "hidden_dims": list(net.actor_hidden),
+        }
     return {
         "num_steps_per_env": p.steps_per_env,
         "save_interval": 10**9,  # no checkpoints unless a log_dir is given
         "check_for_nan": True,
         "obs_groups": {"actor": ["policy"], "critic": ["critic"]},
         "algorithm": {
-            "class_name": "PPO",
+            "class_name": algorithm,
             "num_learning_epochs": p.epochs,
             "num_mini_batches": p.minibatches,
             "clip_param": p.clip,

@@ -6,7 +6,7 @@
 Actor and critic see only what the partial student sees: the Kalman filter's mean and (log)
 covariance under the limited field of view, this step's detection flag and the previous action
 (arch "feedforward": one MLP on them; "recurrent": an LSTM over them, like the lookback
-teacher). Rewards and PPO are the teacher's (learning.training.teacher.PPORun), segments,
+teacher). Rewards and PPO are the teacher's (learning.training.ppo.PPORun), segments,
 checkpoints, resume and curves learning.training.loop's. Evaluate through the registry:
 `agents.make("direct-ppo", checkpoint=PATH)`, which brings the camera and filter it was trained
 with; compare with the "random-action" pursuer.
@@ -26,8 +26,7 @@ from learning.agents.learned import DirectPPOPursuer
 from learning.agents.networks import DIRECT_ARCHS, NetConfig, direct_actor_critic
 from learning.cli import training_cli
 from learning.training import loop, presets
-from learning.training.ppo import PPOConfig
-from learning.training.teacher import PPORun
+from learning.training.ppo import PPOConfig, PPORun
 from learning.world.env import WorldConfig
 from learning.world.features import PartialObs
 from learning.world.sensing import SensingConfig
