@@ -47,7 +47,7 @@ def bursts(steps: dict, seconds: float, repeats: int, envs: int) -> dict[str, li
 def main(argv=None) -> int:
     import gymnasium
 
-    import learning.gym as lg
+    import learning.adapters.gymnasium as ga
 
     ap = argparse.ArgumentParser(prog="python -m benchmarks.gym")
     ap.add_argument("--envs", type=int, default=4096)
@@ -63,7 +63,7 @@ def main(argv=None) -> int:
 
     world = PursuitEvasionEnv(WorldConfig(num_envs=n, future_steps=0), "random")
     world.reset()
-    envs = gymnasium.make_vec(lg.ID, num_envs=n)
+    envs = gymnasium.make_vec(ga.ID, num_envs=n)
     envs.reset(seed=0)
 
     steps = {  # the world at its best, under one inference guard a burst
@@ -75,7 +75,7 @@ def main(argv=None) -> int:
     paired = statistics.median(b / a for a, b in zip(w, v, strict=True))
     rows = [
         {"case": "world (learning.world.env)", "best": max(w), "median": statistics.median(w)},
-        {"case": f"gymnasium.make_vec('{lg.ID}')", "best": max(v), "median": statistics.median(v)},
+        {"case": f"gymnasium.make_vec('{ga.ID}')", "best": max(v), "median": statistics.median(v)},
     ]
     ratio = max(v) / max(w)
     command = " ".join(["python -m benchmarks.gym", *(argv if argv is not None else sys.argv[1:])])

@@ -97,8 +97,8 @@ def test_resume_equals_uninterrupted(tmp_path, teacher):
     a = checkpoints.load(full["checkpoint"], "marl")
     b = checkpoints.load(resumed["checkpoint"], "marl")
     assert a["final"] and b["final"] and _same(a["model"], b["model"])
-    ea = torch.load(full["evader"], weights_only=True)["state_dict"]
-    eb = torch.load(resumed["evader"], weights_only=True)["state_dict"]
+    ea = checkpoints.load(full["evader"], "marl-evader")["model"]
+    eb = checkpoints.load(resumed["evader"], "marl-evader")["model"]
     assert _same(ea, eb)
     keys = ("reward", "value_loss", "pursuer_speed", "lr")
     np.testing.assert_array_equal(  # nan where no episode ended: equal as nan

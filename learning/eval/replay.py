@@ -140,6 +140,20 @@ def _frame(ax, ep, upto):
     ax.set_ylabel("y [m]")
 
 
+def draw_state(ax, ep, k, title=None, legend=False, fontsize=9):
+    """Step k of an episode onto ax: both paths up to k (and where the camera saw the evader),
+    the snapshot at k (draw_snapshot: the pursuer with its camera cone, the evader, the Kalman
+    estimate and the privileged future), the limits of the whole episode given, the title and
+    with `legend` the legend. A GIF's frame, and a Gymnasium env's render() (learning.adapters)."""
+    _frame(ax, ep, k)
+    draw_snapshot(ax, ep, k)
+    _limits(ax, ep)
+    if title is not None:
+        ax.set_title(title, fontsize=fontsize)
+    if legend:
+        _legend(ax, ep)
+
+
 def _legend(ax, ep):
     extra = [
         plt.Line2D(
@@ -214,12 +228,7 @@ def draw_gif(ep, path, fps=10, dpi=90):
 
     def update(k):
         ax.clear()
-        _frame(ax, ep, k)
-        draw_snapshot(ax, ep, k)
-        _limits(ax, ep)
-        ax.set_title(f"{_title(ep)}\nt = {k * ep['dt']:.1f} s", fontsize=9)
-        if k == 0:
-            _legend(ax, ep)
+        draw_state(ax, ep, k, f"{_title(ep)}\nt = {k * ep['dt']:.1f} s", legend=k == 0)
 
     anim = FuncAnimation(fig, update, frames=ep["last"] + 1)
     save_figure(anim, path, writer=PillowWriter(fps=fps), dpi=dpi)

@@ -8,14 +8,16 @@ evaders.make("marl", checkpoint=...) loads it), curves.csv and curves.png. Re-ru
 command resumes from the last checkpoint; segments, seeding and resume work as in
 learning.training.loop (bitwise-identical final weights after a kill).
 
-The evader is rewarded +0.4 d^2 per step and -16 on capture (SPEC, R's scaling of the paper's
-+2 d^2 / -80); PPO sees it times `reward_scale` (0.01: d grows to tens of metres while the
-pursuer is slow, and the value clip is absolute), the curves show it unscaled. Its action fills
-an 8-step command buffer (evaders.marl.MarlEvader): the command chosen now is executed
-`buffer_steps` steps later. PPO works in the actor's raw (pre-squash)
-output space: the Gaussian action a ~ N(mu, std) is squashed onto the evader's bounds only when
-it enters the buffer. The critic sees the actor's features, the committed buffer (in the order
-due, scaled to [-1, 1]) and the time-to-go, so its state is Markov although the actor's is not.
+The evader is rewarded as its world rewards an evader (WorldConfig.evader_reward: +0.4 d^2 per
+step and -16 on capture, SPEC, R's scaling of the paper's +2 d^2 / -80; the world is its pursuer
+checkpoint's, as the PettingZoo evader's is its env's); PPO sees it times `reward_scale` (0.01:
+d grows to tens of metres while the pursuer is slow, and the value clip is absolute), the curves
+show it unscaled. Its action fills an 8-step command buffer (evaders.marl.MarlEvader): the
+command chosen now is executed `buffer_steps` steps later. PPO works in the actor's raw
+(pre-squash) output space: the Gaussian action a ~ N(mu, std) is squashed onto the evader's
+bounds only when it enters the buffer. The critic sees the actor's features, the committed
+buffer (in the order due, scaled to [-1, 1]) and the time-to-go, so its state is Markov although
+the actor's is not.
 
 Pursuer speed curriculum: the paper raises the pre-trained pursuer's speed by 20 % at iterations
 [1800, 2000, 2400, 2800, 3100, 3800] of 4001 and does not say where it starts; SPEC caps it at
@@ -47,7 +49,7 @@ from learning.training import loop, presets
 from learning.training.ppo import PPO, PPOConfig, gaussian_log_prob
 from learning.training.storage import RolloutStorage
 from learning.training.teacher import load_teacher
-from learning.world.env import PursuitEvasionEnv
+from learning.world.env import PursuitEvasionEnv, WorldConfig
 
 #: the paper's curriculum milestones, as fractions of its 4001 iterations
 PAPER_MILESTONES = tuple(m / 4001 for m in (1800, 2000, 2400, 2800, 3100, 3800))
@@ -62,8 +64,6 @@ class MarlConfig(presets.RunConfig):
     pursuer: str = ""  # a teacher checkpoint (learning.training.teacher), trained vs random
     iterations: int = 300
     eval_every: int = 25  # iterations between greedy evaluations on fixed ICs; 0: off
-    distance_reward: float = 0.4  # evader reward +distance_reward * d^2 per step
-    capture_penalty: float = 16.0  # and -capture_penalty on capture
     reward_scale: float = 0.01  # the learner sees reward * reward_scale (curves: unscaled)
     init_std: float = 1.0  # initial action std in the actor's raw (pre-squash) space
     actor: MarlActorConfig = field(default_factory=MarlActorConfig)
@@ -79,8 +79,6 @@ class MarlConfig(presets.RunConfig):
         if not isinstance(self.pursuer, str) or not self.pursuer:
             raise ConfigError(f"{c}.pursuer = {self.pursuer!r} must name a teacher checkpoint")
         self.check_run()
-        check_number(c, "distance_reward", self.distance_reward, 0.0, 1e6)
-        check_number(c, "capture_penalty", self.capture_penalty, 0.0, 1e6)
         check_number(c, "reward_scale", self.reward_scale, 0.0, 1e6, lo_open=True)
         check_number(c, "init_std", self.init_std, 0.0, 10.0, lo_open=True)
         hidden = tuple(int(h) for h in self.critic_hidden)
@@ -103,6 +101,11 @@ class MarlConfig(presets.RunConfig):
         # the frozen pursuer: fails now, naming the field, if missing or not a teacher
         load_teacher(self.pursuer, f"{c}.pursuer")
 
+    def world(self, seed: int = 0, num_envs: int | None = None) -> WorldConfig:
+        """The world the evader trains in: its pursuer's (the teacher checkpoint's training
+        world), whose evader reward terms are the evader's reward."""
+        return pursuer_of(self)[1].world(seed, num_envs or self.num_envs)
+
     @property
     def first_speed(self) -> float:
         if self.speed_start > 0:
@@ -120,9 +123,19 @@ class MarlConfig(presets.RunConfig):
         return min(self.speed_cap, self.first_speed * self.speed_factor**k)
 
 
-def evader_reward(distance2: Tensor, captured: Tensor, cfg: MarlConfig) -> Tensor:
-    """The evader's reward of one step: +distance_reward * d^2, -capture_penalty on capture."""
-    return cfg.distance_reward * distance2.float() - cfg.capture_penalty * captured.float()
+def pursuer_of(cfg: MarlConfig):
+    """The frozen teacher of a run and its training config (on the run's device)."""
+    teacher, tcfg = load_teacher(cfg.pursuer, "MarlConfig.pursuer")
+    with no_imports():  # the teacher's evader is never played here
+        return teacher, dataclasses.replace(tcfg, device=cfg.device)
+
+
+def evader_reward(distance2: Tensor, captured: Tensor, world: WorldConfig | MarlConfig) -> Tensor:
+    """The evader's reward of one step in float32: its world's (WorldConfig.evader_reward; a
+    MarlConfig's world is its pursuer's, MarlConfig.world)."""
+    if isinstance(world, MarlConfig):
+        world = world.world()
+    return world.evader_reward(distance2.float(), captured.float())
 
 
 class MarlActorCritic(nn.Module):
@@ -231,10 +244,8 @@ class MarlRun(loop.Training):
         super().__init__(cfg)
         self.dev = torch.device(cfg.device)
         self.ev_path = out / "evader.pt"
-        teacher, tcfg = load_teacher(cfg.pursuer, "MarlConfig.pursuer")
+        teacher, self.tcfg = pursuer_of(cfg)
         self.teacher = teacher.to(self.dev)
-        with no_imports():  # the teacher's evader is never played here
-            self.tcfg = dataclasses.replace(tcfg, device=cfg.device)
         with torch.random.fork_rng(devices=[]):  # the initial weights come from the seed alone
             torch.manual_seed(cfg.seed)
             self.model = MarlActorCritic(cfg.actor, cfg.critic_hidden, cfg.init_std).to(self.dev)
@@ -278,7 +289,7 @@ class MarlRun(loop.Training):
                 value = model.value(co)
                 obs, _, done, info = env.step(self.pursuer.act(obs))
                 done = done.clone()
-                r = evader_reward(info["distance2"], info["captured"], cfg)
+                r = evader_reward(info["distance2"], info["captured"], env.config)
                 rec = learner.record
                 storage.add(
                     rec["actor_obs"], co, starts, rec["action"], rec["mu"],

@@ -3,9 +3,9 @@
 N environments step together: a pursuer and an evader unicycle with the SPEC bounds, commands
 held for dt = 0.2 s and integrated exactly along their arcs, 100-step episodes, capture when the
 distance after a step is below capture_radius, and the pursuer reward -0.2 d^2 per step +20 on
-capture. Training mode resets finished environments automatically; evaluation mode
-(auto_reset=False) starts from given initial conditions and freezes each environment once it is
-done.
+capture (a learning evader's, WorldConfig.evader_reward: +0.4 d^2 per step, -16 on capture).
+Training mode resets finished environments automatically; evaluation mode (auto_reset=False)
+starts from given initial conditions and freezes each environment once it is done.
 
 The global frame of an episode is the pursuer's initial frame: the pursuer spawns at the origin
 facing +x and the evader at range r ~ U[2, 6] and bearing ~ U[-pi, pi], facing away from it.
@@ -57,8 +57,12 @@ class WorldConfig:
     evader: UnicycleLimits = field(default_factory=lambda: EVADER_LIMITS)
     spawn_radius: tuple[float, float] = (2.0, 6.0)  # [m]
     spawn_bearing: tuple[float, float] = (-math.pi, math.pi)  # [rad] in the pursuer's frame
-    distance_penalty: float = 0.2  # reward -distance_penalty * d^2 per step
-    capture_bonus: float = 20.0
+    distance_penalty: float = 0.2  # the pursuer's reward: -distance_penalty * d^2 per step,
+    capture_bonus: float = 20.0  # +capture_bonus on capture
+    # the evader's reward (evader_reward): +evader_distance_reward * d^2 per step and
+    # -evader_capture_penalty on capture (SPEC, R's scaling of the paper's +2 d^2 / -80)
+    evader_distance_reward: float = 0.4
+    evader_capture_penalty: float = 16.0
     future_steps: int = 8  # privileged future length; 0 turns it off (faster)
     future_stride: int = 1  # steps between privileged future samples
     lag_tau: float = 0.0  # [s] legged-like first-order lag on pursuer commands; 0 = ideal
@@ -88,6 +92,8 @@ class WorldConfig:
         object.__setattr__(self, "spawn_bearing", b)
         check_number(c, "distance_penalty", self.distance_penalty, 0.0, math.inf)
         check_number(c, "capture_bonus", self.capture_bonus, -math.inf, math.inf)
+        check_number(c, "evader_distance_reward", self.evader_distance_reward, 0.0, 1e6)
+        check_number(c, "evader_capture_penalty", self.evader_capture_penalty, 0.0, 1e6)
         check_int(c, "future_steps", self.future_steps, 0, 10_000)
         check_int(c, "future_stride", self.future_stride, 1, 10_000)
         check_number(c, "lag_tau", self.lag_tau, 0.0, math.inf)
@@ -104,6 +110,13 @@ class WorldConfig:
     @property
     def horizon_s(self) -> float:
         return self.dt * self.episode_steps
+
+    def evader_reward(self, distance2, captured):
+        """The evader's reward of one step (a learning evader's: learning.training.marl, the
+        PettingZoo evader), from the squared distance after it and the capture flag, as
+        tensors or floats: +evader_distance_reward * d^2, -evader_capture_penalty on capture.
+        The pursuer's is the world's own (step())."""
+        return self.evader_distance_reward * distance2 - self.evader_capture_penalty * captured
 
 
 def child_seeds(seed: int, n: int) -> list[int]:
