@@ -212,8 +212,7 @@ def cmd_plot(args):
     fig.colorbar(im, ax=axes[0].tolist(), label="time to capture [s]")
     fig.suptitle(f"{ds.attrs['system']} {args.key}: time to capture; white: zero level sets")
     out = args.out or f"{args.key}.png"
-    save_figure(fig, out, dpi=110)
-    print(out)
+    print(save_figure(fig, out, dpi=110))
 
 
 def cmd_rm(args):

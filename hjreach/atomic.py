@@ -49,7 +49,11 @@ def write_text(path: str | os.PathLike, text: str, newline: str | None = None) -
 
 
 def save_figure(fig, path: str | os.PathLike, **savefig) -> Path:
-    """fig.savefig (matplotlib's, or an animation's save) through `replacing`."""
+    """fig.savefig (matplotlib's, or an animation's save) through `replacing`. A path without a
+    suffix gets matplotlib's own default, ".png", as fig.savefig gives it."""
+    path = Path(path)
+    if not path.suffix:
+        path = path.with_name(path.name + ".png")
     with replacing(path) as tmp:
         (fig.savefig if hasattr(fig, "savefig") else fig.save)(tmp, **savefig)
-    return Path(path)
+    return path

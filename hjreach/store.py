@@ -127,7 +127,8 @@ def move_aside(path: Path) -> Path:
 
 def entries(directory=None) -> list[Path]:
     d = cache_dir(directory)
-    return sorted(d.glob("*.nc")) if d.exists() else []
+    # a write in progress (or one a kill cut short) is a hidden temporary (hjreach.atomic)
+    return sorted(p for p in d.glob("*.nc") if not p.name.startswith(".")) if d.exists() else []
 
 
 def remove(key: str, directory=None) -> Path:

@@ -66,10 +66,20 @@ def test_a_library_sees_the_targets_suffix(tmp_path):
     ax.plot([0, 1], [1, 0])
     save_figure(fig, tmp_path / "f.png", dpi=20)
     save_figure(fig, tmp_path / "f.pdf")
+    save_figure(fig, tmp_path / "g", dpi=20)  # no suffix: matplotlib's default, as savefig
     plt.close(fig)
     assert (tmp_path / "f.png").read_bytes()[:4] == b"\x89PNG"
     assert (tmp_path / "f.pdf").read_bytes()[:4] == b"%PDF"
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.pdf", "f.png"]
+    assert (tmp_path / "g.png").read_bytes()[:4] == b"\x89PNG"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["f.pdf", "f.png", "g.png"]
+
+
+def test_a_write_under_way_is_no_cache_entry(tmp_path):
+    from hjreach import store
+
+    with replacing(tmp_path / "0123456789abcdef.nc") as tmp:
+        tmp.write_bytes(b"half a tube")
+        assert store.entries(tmp_path) == []  # hjreach ls / verify never see the temporary
 
 
 def test_there_is_one_write_then_rename_in_the_tree():

@@ -7,6 +7,7 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+import zipfile
 
 import numpy as np
 import pytest
@@ -106,6 +107,8 @@ def test_onnxruntime_and_torchscript_give_the_controllers_commands(student_ck, o
     np.testing.assert_allclose(ort[running], single[running], rtol=0, atol=1e-5)
 
     ts = torch.jit.load(str(export(student_ck, "torchscript", tmp_path / "s.pt")))
+    # the archive's folders are not named after the temporary it was written through
+    assert not [n for n in zipfile.ZipFile(tmp_path / "s.pt").namelist() if "tmp" in n]
     eager = StudentStep(Controller.load(student_ck).student, WorldConfig(num_envs=1))
     g = torch.Generator().manual_seed(0)
     for _ in range(20):  # random filter states, flags, actions and LSTM states

@@ -1,6 +1,7 @@
 """learning.marl: the PPO evader against a frozen teacher (config, curriculum, resume, the written
 evader, reward signs)."""
 
+import json
 import math
 import re
 
@@ -93,6 +94,8 @@ def test_resume_equals_uninterrupted(tmp_path, teacher):
     cut = train(cfg, tmp_path / "cut", progress=False, stop_after=3)
     assert cut["checkpoint"] is None
     assert checkpoints.load(tmp_path / "cut" / "checkpoint.pt", "marl")["iteration"] == 2
+    # a run cut before the evader's reward terms moved to the world: its config still holds them
+    retired(tmp_path / "cut" / "checkpoint.pt", distance_reward=0.4, capture_penalty=16.0)
     resumed = train(cfg, tmp_path / "cut", progress=False)
     a = checkpoints.load(full["checkpoint"], "marl")
     b = checkpoints.load(resumed["checkpoint"], "marl")
@@ -108,6 +111,16 @@ def test_resume_equals_uninterrupted(tmp_path, teacher):
     other = MarlConfig.from_preset("smoke", pursuer=teacher, iterations=7, num_envs=32)
     with pytest.raises(ConfigError, match="different config.*iterations"):
         train(other, tmp_path / "cut", progress=False)
+    retired(tmp_path / "cut" / "checkpoint.pt", distance_reward=1.0)  # another reward: refused
+    with pytest.raises(ConfigError, match=r"different config \(fields: distance_reward\)"):
+        train(cfg, tmp_path / "cut", progress=False)
+
+
+def retired(path, **fields):
+    """The checkpoint as the MARL training of before wrote it, with these config fields."""
+    payload = torch.load(path, weights_only=True)
+    payload["config"] = json.dumps({**json.loads(payload["config"]), **fields})
+    torch.save(payload, path)
 
 
 def test_written_evader_loads_and_evaluates(tmp_path, teacher):

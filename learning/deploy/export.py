@@ -14,6 +14,7 @@ variances, the field of view it was trained with) travels in the file's metadata
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import sys
 from pathlib import Path
@@ -22,7 +23,7 @@ import torch
 from torch import Tensor
 
 from core import checkpoints
-from core.atomic import replacing
+from core.atomic import replacing, write_bytes
 from learning.agents.learned import (
     camera_of,
     config_field,
@@ -71,19 +72,21 @@ def export(checkpoint, fmt: str, out) -> Path:
     model = StudentStep(student_net(ck, where), world)
     meta = json.dumps(metadata(ck, where, world))
     args = example_inputs(model.student)
-    with torch.no_grad(), replacing(out) as tmp:
-        if fmt == "torchscript":
+    if fmt == "torchscript":
+        with torch.no_grad():
             traced = torch.jit.trace(model, args)
-            torch.jit.save(traced, str(tmp), _extra_files={"hjpursuit.json": meta})
-        else:
-            import onnx
+        buf = io.BytesIO()  # in memory: the archive's root folder is named after a file name
+        torch.jit.save(traced, buf, _extra_files={"hjpursuit.json": meta})
+        return write_bytes(out, buf.getvalue())
+    import onnx
 
-            torch.onnx.export(model, args, str(tmp), input_names=list(INPUTS),
-                              output_names=list(OUTPUTS), dynamo=False)  # fmt: skip
-            proto = onnx.load(str(tmp))
-            entry = proto.metadata_props.add()
-            entry.key, entry.value = "hjpursuit", meta
-            onnx.save(proto, str(tmp))
+    with torch.no_grad(), replacing(out) as tmp:
+        torch.onnx.export(model, args, str(tmp), input_names=list(INPUTS),
+                          output_names=list(OUTPUTS), dynamo=False)  # fmt: skip
+        proto = onnx.load(str(tmp))
+        entry = proto.metadata_props.add()
+        entry.key, entry.value = "hjpursuit", meta
+        onnx.save(proto, str(tmp))
     return out
 
 

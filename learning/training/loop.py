@@ -111,6 +111,9 @@ class Training(ABC):
     # the checkpoint field that identifies the run ("config"; finetuning keeps the student's
     # config there, so that its checkpoint is a student checkpoint, and its own elsewhere)
     identity = "config"
+    # fields an older version of the config held, with the value that means what the config
+    # means now: a checkpoint that holds them at that value resumes (other values do not)
+    retired: dict = {}
 
     def __init__(self, cfg):
         self.cfg = cfg
@@ -219,8 +222,9 @@ def _check_identity(algo: Training, ck: dict, ck_path: Path) -> None:
     else:
         theirs, what = json.loads(ck.get(algo.identity) or "{}"), f"{algo.identity} config"
     theirs = checkpoints.relocate(theirs, ck_path)  # a moved studies cache resumes too
+    theirs = {k: v for k, v in theirs.items() if algo.retired.get(k, ...) != v}
     if theirs != mine:
-        diff = [k for k in mine if theirs.get(k) != mine[k]]
+        diff = [k for k in {**theirs, **mine} if theirs.get(k, ...) != mine.get(k, ...)]
         raise ConfigError(
             f"{ck_path} was made by a different {what} (fields: {', '.join(diff)}); "
             "use another --out or remove it"

@@ -237,6 +237,8 @@ class MarlRun(loop.Training):
 
     kind = "marl"
     label = desc = "marl evader"
+    # the evader's reward terms, now the world's (WorldConfig.evader_reward), at their defaults
+    retired = {"distance_reward": 0.4, "capture_penalty": 16.0}
     metrics = ("reward", "capture_rate", "eval_capture_rate", "eval_mean_ttc", "pursuer_speed",
                "value_loss", "action_std")  # fmt: skip
 
