@@ -32,6 +32,22 @@ def machine() -> str:
     return f"{cpu}, {os.cpu_count()} logical cores, Python {sys.version.split()[0]}"
 
 
+def cpu_class() -> str:
+    """The CPU class a timing belongs to: the vendor's model name, the AMD Zen generation
+    (family 23: Zen 1 below model 0x30, Zen 2 from it; family 25: Zen 3/4) and the widest
+    vector extension, e.g. "AMD EPYC, Zen 2, AVX2" or "Intel(R) Xeon(R) Processor, AVX-512"."""
+    info = cpu_info()
+    name = info.get("model name") or platform.processor() or platform.machine()
+    parts = [name]
+    if info.get("vendor_id") == "AuthenticAMD":
+        family, model = info.get("cpu family", ""), int(info.get("model", "0"))
+        zen = {"23": "Zen 1" if model < 0x30 else "Zen 2", "25": "Zen 3/4", "26": "Zen 5"}
+        parts.append(f"{zen.get(family, 'family ' + family)} (family {family}, model {model})")
+    flags = set(info.get("flags", "").split())
+    parts.append("AVX-512" if "avx512f" in flags else "AVX2" if "avx2" in flags else "no AVX2")
+    return ", ".join(parts)
+
+
 def write(name: str, rows: list[dict], markdown: str, out_dir: Path = RESULTS) -> None:
     write_text(out_dir / f"{name}.json", json.dumps(rows, indent=2) + "\n")
     write_text(out_dir / f"{name}.md", markdown)

@@ -113,3 +113,40 @@ def test_student_distillation_reduces_the_action_loss(tmp_path):
     assert moved.mode == net.mode and not moved.training
     with pytest.raises(ConfigError, match="teacher"):
         load_student(tmp_path / "s" / "checkpoint.pt")
+
+
+def test_the_rollout_forward_gives_the_replays_loss_and_gradient(tmp_path):
+    """loss_forward="rollout" differentiates the rollout's own forward; with the normaliser
+    frozen (the one thing that differs: replay normalises with the chunk's end statistics)
+    it is the replay's loss and gradient, from the same chunk."""
+    from learning.training.student import DaggerRollout, TeacherLabels, dagger_losses
+
+    torch.set_num_threads(1)
+    train_teacher(TeacherConfig.from_preset("smoke", iterations=2), tmp_path / "t", progress=False)
+    cfg = StudentConfig.from_preset("smoke", teacher=str(tmp_path / "t" / "checkpoint.pt"))
+    torch.manual_seed(0)
+    student = Student(cfg.mode, cfg.net)
+    world = cfg.world(7, 16)
+    roll = DaggerRollout(student, TeacherLabels(cfg), world, cfg.evader, cfg.sensing(),
+                         update_norm=False)  # fmt: skip
+    roll.chunk(6)  # envs mid-episode, a non-zero LSTM state to start from
+    chunk = roll.chunk(8, grad=True)
+    grads = []
+    for use in ("rollout", "replay"):
+        c = chunk if use == "rollout" else {k: v for k, v in chunk.items() if k[2:] != "hat"}
+        student.zero_grad(set_to_none=True)
+        a_loss, z_loss = dagger_losses(student, c)
+        (a_loss + z_loss).backward(retain_graph=True)
+        grads.append((a_loss.item(), z_loss.item(), [p.grad.clone() for p in student.parameters()]))
+    (a1, z1, g1), (a2, z2, g2) = grads
+    assert a1 == pytest.approx(a2, rel=1e-5) and z1 == pytest.approx(z2, rel=1e-5)
+    for p, q in zip(g1, g2, strict=True):
+        torch.testing.assert_close(p, q, rtol=1e-4, atol=1e-6)
+    assert any(p.abs().sum() > 0 for p in g1)
+    # and a run with it trains: its history is a student's, its config refuses a bad value
+    h = train_student(StudentConfig(**{**cfg.to_dict(), "loss_forward": "rollout",
+                                       "iterations": 4}), tmp_path / "s",
+                      progress=False)["history"]  # fmt: skip
+    assert len(h) == 4 and all(r["action_loss"] > 0 for r in h)
+    with pytest.raises(ConfigError, match="loss_forward"):
+        StudentConfig(**{**cfg.to_dict(), "loss_forward": "both"})

@@ -12,13 +12,15 @@ An algorithm is a `Training`: what its checkpoint holds, how a segment starts, o
 
     rows: iteration, env_steps, [data_minutes], wall_s, <the iteration's numbers>, [eval_...]
 
-A run stops after `iterations`, or once `max_minutes` of wall-clock have passed; the last
-row is then evaluated (eval_every > 0), the last checkpoint is marked final, and re-running
-returns it untouched.
+A run stops after `iterations`, once `max_minutes` of wall-clock have passed, or once its greedy
+probe has plateaued (stop_patience > 0: learning.training.stopping; its rows then carry
+eval_score and plateau); the last row is then evaluated (eval_every > 0), the last checkpoint
+is marked final, and re-running returns it untouched.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -34,6 +36,7 @@ from core import checkpoints
 from core.checks import ConfigError
 from evaders.base import Evader
 from learning.training import curves
+from learning.training.stopping import Plateau, score
 from learning.world.episodes import capture_stats, initial_conditions, run_episodes
 
 
@@ -182,6 +185,8 @@ def run(algo: Training, out: str | Path, *, progress: bool = True, resume: bool 
             history = [first]
             t0 = time.perf_counter()  # row 0's evaluation is not training time
     bar = curves.progress(cfg.iterations, start, algo.desc, progress)
+    rule = Plateau(cfg.stop_patience, cfg.stop_tolerance)
+    horizon = cfg.world(0, 1).horizon_s if rule.patience else math.nan
     done_here = 0
     for it in range(start, cfg.iterations):
         if it % cfg.checkpoint_every == 0 or done_here == 0:
@@ -197,6 +202,10 @@ def run(algo: Training, out: str | Path, *, progress: bool = True, resume: bool 
         )
         if cfg.eval_every and ((it + 1) % cfg.eval_every == 0 or final):
             row.update(algo.evaluate())
+            if rule.patience:
+                row["eval_score"] = score(row, horizon)
+                row["plateau"] = rule.since([*history, row], horizon)
+                final = final or row["plateau"] >= rule.patience
         history.append(row)
         bar.update(1)
         bar.set_postfix(**algo.postfix(row))
@@ -223,12 +232,29 @@ def _check_identity(algo: Training, ck: dict, ck_path: Path) -> None:
         theirs, what = json.loads(ck.get(algo.identity) or "{}"), f"{algo.identity} config"
     theirs = checkpoints.relocate(theirs, ck_path)  # a moved studies cache resumes too
     theirs = {k: v for k, v in theirs.items() if algo.retired.get(k, ...) != v}
+    # a field added since the checkpoint was made means there what its default means
+    theirs = {**{k: mine[k] for k in _at_default(algo.cfg) if k not in theirs}, **theirs}
     if theirs != mine:
         diff = [k for k in {**theirs, **mine} if theirs.get(k, ...) != mine.get(k, ...)]
         raise ConfigError(
             f"{ck_path} was made by a different {what} (fields: {', '.join(diff)}); "
             "use another --out or remove it"
         )
+
+
+def _at_default(cfg) -> list[str]:
+    """The fields of a config dataclass that hold their default value."""
+    out = []
+    for f in dataclasses.fields(cfg):
+        if f.default is not dataclasses.MISSING:
+            default = f.default
+        elif f.default_factory is not dataclasses.MISSING:
+            default = f.default_factory()
+        else:
+            continue
+        if getattr(cfg, f.name) == default:
+            out.append(f.name)
+    return out
 
 
 def _save(algo: Training, path: Path, iteration: int, history: list, final: bool) -> None:

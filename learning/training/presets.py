@@ -103,6 +103,12 @@ class PresetConfig:
         check_int(c, "eval_every", self.eval_every, 0)
         check_int(c, "eval_ics", self.eval_ics, 1)
         check_number(c, "max_minutes", self.max_minutes, 0.0, math.inf)
+        check_int(c, "stop_patience", self.stop_patience, 0)
+        check_number(c, "stop_tolerance", self.stop_tolerance, 0.0, 1e6)
+        if self.stop_patience and not self.eval_every:
+            raise ConfigError(
+                f"{c}.stop_patience = {self.stop_patience} needs probes: eval_every > 0"
+            )
         check_device(c, self.device)
         check_overrides(f"{c}.world_overrides", self.world_overrides, WORLD_FIELDS)
         check_overrides(f"{c}.kalman_overrides", self.kalman_overrides, KALMAN_FIELDS)
@@ -159,6 +165,10 @@ class RunConfig(PresetConfig):
     eval_every: int = 10  # iterations between greedy evaluations on fixed ICs; 0: off
     eval_ics: int = 500
     max_minutes: float = 0.0  # stop after this much wall-clock; 0: no limit
+    # stop once the greedy probe has not improved its score by more than stop_tolerance
+    # seconds for stop_patience probes in a row (learning.training.stopping); 0: never
+    stop_patience: int = 0
+    stop_tolerance: float = 0.05
     device: str = "cpu"
     # a world variant (learning.variants): WorldConfig and KalmanConfig fields that
     # replace the run's own, for its world and, where it has one, its camera's filter

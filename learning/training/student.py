@@ -63,6 +63,12 @@ class StudentConfig(presets.RunConfig):
     beta_end: float = 0.0
     beta_decay: float = 0.0  # fraction of the run over which beta goes linearly start -> end
     latent_coef: float = 1.0
+    # the forward the loss differentiates: "replay", the chunk replayed from its first LSTM
+    # state once rolled (every step normalised with the statistics of the chunk's end), or
+    # "rollout", the rollout's own forward kept with its graph (each step normalised with the
+    # statistics it acted on): the same truncated BPTT without the second forward, ~40 % of
+    # the network's cost per iteration (benchmarks/learning.py)
+    loss_forward: str = "replay"
     max_grad_norm: float = 1.0
     fov: float = 1.54  # [rad] the camera of the partial mode
     checkpoint_every: int = 100
@@ -74,6 +80,7 @@ class StudentConfig(presets.RunConfig):
     def __post_init__(self) -> None:
         c = "StudentConfig"
         check_choice(c, "mode", self.mode, ("full", "partial"))
+        check_choice(c, "loss_forward", self.loss_forward, ("replay", "rollout"))
         self.check_run()
         check_int(c, "chunk_steps", self.chunk_steps, 1)
         check_int(c, "memory_reset", self.memory_reset, 0)
@@ -191,54 +198,66 @@ class DaggerRollout:
         self.starts = torch.ones(n, dtype=torch.bool, device=dev)
         self.stats = loop.EpisodeStats(n, dev)
 
-    @torch.no_grad()
-    def chunk(self, steps: int, beta: float = 0.0) -> dict:
+    def chunk(self, steps: int, beta: float = 0.0, grad: bool = False) -> dict:
         """Roll `steps` steps (the executed action is the teacher's with probability beta, else
         the student's) -> the chunk's inputs, episode starts, teacher labels (T, N, ...), the
-        LSTM state it began with (h0); self.stats counts its episodes."""
+        LSTM state it began with (h0); self.stats counts its episodes. grad: keep the
+        student's forward with its graph as well (z_hat, a_hat), for a loss without replay."""
         student, labels, env, mode = self.student, self.labels, self.env, self.student.mode
         obs, hidden, prev, starts = self.obs, self.hidden, self.prev, self.starts
         n = prev.shape[0]
         h0 = tuple(h.clone() for h in hidden)
-        inputs, start_flags, a_teacher, z_teacher = [], [], [], []
+        inputs, start_flags, a_teacher, z_teacher, z_hat, a_hat = [], [], [], [], [], []
         self.stats.begin()
         for _ in range(steps):
             inp = torch.cat((student_obs(mode, obs, student.config.angle), prev), -1)
             if self.update_norm:
                 student.norm.update(inp)
-            _, a_s, hidden = student.step(inp, hidden, starts)
-            a_t, z_t = labels(obs)
-            inputs.append(inp)
-            start_flags.append(starts)
-            a_teacher.append(a_t.clone())
-            z_teacher.append(None if z_t is None else z_t.clone())
-            a = a_s.clamp(-1.0, 1.0)
-            if beta > 0:
-                pick = torch.rand(n, generator=self.gen, device=prev.device) < beta
-                a = torch.where(pick.unsqueeze(-1), a_t, a)
-            obs, _, done, info = env.step(self.scale.to_command(a).to(env.dtype))
-            done = done.clone()
-            self.stats.step(done, info["captured"])
-            if done.any():
-                labels.pursuer.reset(done)
-            prev = a * (~done).unsqueeze(-1)
-            starts = done
-            if self.memory_reset:
-                starts = starts | (env.step_count % self.memory_reset == 0)
-        self.obs, self.hidden, self.prev, self.starts = obs, hidden, prev, starts
-        return {
+            with torch.set_grad_enabled(grad):
+                z_s, a_s, hidden = student.step(inp, hidden, starts)
+            z_hat.append(z_s)
+            a_hat.append(a_s)
+            with torch.no_grad():
+                a_t, z_t = labels(obs)
+                inputs.append(inp)
+                start_flags.append(starts)
+                a_teacher.append(a_t.clone())
+                z_teacher.append(None if z_t is None else z_t.clone())
+                a = a_s.detach().clamp(-1.0, 1.0)
+                if beta > 0:
+                    pick = torch.rand(n, generator=self.gen, device=prev.device) < beta
+                    a = torch.where(pick.unsqueeze(-1), a_t, a)
+                obs, _, done, info = env.step(self.scale.to_command(a).to(env.dtype))
+                done = done.clone()
+                self.stats.step(done, info["captured"])
+                if done.any():
+                    labels.pursuer.reset(done)
+                prev = a * (~done).unsqueeze(-1)
+                starts = done
+                if self.memory_reset:
+                    starts = starts | (env.step_count % self.memory_reset == 0)
+        self.obs, self.prev, self.starts = obs, prev, starts
+        self.hidden = tuple(h.detach() for h in hidden)
+        out = {
             "inputs": torch.stack(inputs),
             "starts": torch.stack(start_flags),
             "h0": h0,
             "a_teacher": torch.stack(a_teacher),
             "z_teacher": None if z_teacher[0] is None else torch.stack(z_teacher),
         }
+        if grad:
+            out["z_hat"], out["a_hat"] = torch.stack(z_hat), torch.stack(a_hat)
+        return out
 
 
 def dagger_losses(student: Student, chunk: dict) -> tuple[Tensor, Tensor]:
-    """One truncated-BPTT replay of the chunk from its h0 -> (action MSE, latent MSE); the
-    latent loss is 0 for teachers without a latent."""
-    z_hat, a_hat = student.sequence(chunk["inputs"], chunk["h0"], chunk["starts"])
+    """(action MSE, latent MSE) of the chunk's truncated-BPTT forward: the rollout's own where
+    the chunk kept it (z_hat, a_hat), else a replay from its h0; the latent loss is 0 for
+    teachers without a latent."""
+    if "a_hat" in chunk:
+        z_hat, a_hat = chunk["z_hat"], chunk["a_hat"]
+    else:
+        z_hat, a_hat = student.sequence(chunk["inputs"], chunk["h0"], chunk["starts"])
     action_loss = (a_hat - chunk["a_teacher"]).square().mean()
     latent_loss = torch.zeros(())
     if chunk["z_teacher"] is not None:
@@ -304,7 +323,7 @@ class DaggerRun(loop.Training):
         for g in self.opt.param_groups:
             g["lr"] = cfg.lr_at(it)
         beta = cfg.beta(it)
-        chunk = self.roll.chunk(cfg.chunk_steps, beta)
+        chunk = self.roll.chunk(cfg.chunk_steps, beta, grad=self.scfg.loss_forward == "rollout")
         action_loss, latent_loss = dagger_losses(self.student, chunk)
         loss = action_loss
         if self.labels.has_latent:
