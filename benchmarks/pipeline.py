@@ -1,15 +1,19 @@
 """The main job from an empty cache, timed stage by stage:
 
     python -m benchmarks.pipeline [--preset default] [--jobs N] [--out DIR] [--keep DIR]
+        [JOB OPTIONS, e.g. --run student.loss_forward=rollout]
 
 runs `python -m studies.train_vs_test_matrix` as a new user's first run would (an empty studies
 cache and an empty hjreach cache, so the value tube is solved too), reads each stage's start and
 end from the job's progress lines, and writes results/benchmarks/pipeline.{md,json}: the whole
 job's wall-clock, every stage's, a table per kind of stage and the critical path (the chain of
-stages that ended last). Rows are kept per CPU class (benchmarks.report.cpu_class), so a run on
-another class adds its row beside this one's. --out: where the study writes its results (default
-a temporary folder; `--out results/train_vs_test_matrix` commits them from the same run);
---keep: keep the cache there (it must be empty or absent) instead of deleting it.
+stages that ended last). Rows are kept per CPU class (benchmarks.report.cpu_class) and job
+options, so a run on another class adds its row beside this one's.
+
+--out: where the study writes its results (default a temporary folder; `--out
+results/train_vs_test_matrix` commits them from the same run); --keep: keep the caches there
+(it must be empty or absent) instead of deleting them. Any other option goes to the job as it
+is (--variant, --world, --run, --seeds), and is named in the row.
 """
 
 from __future__ import annotations
@@ -40,14 +44,16 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--out", type=Path, help="the study's results folder (default: temporary)")
     ap.add_argument("--keep", type=Path, help="keep the caches in this empty folder")
     ap.add_argument("--results", type=Path, default=RESULTS)
-    return ap.parse_args(argv)
+    args, job = ap.parse_known_args(argv)
+    args.job = job
+    return args
 
 
 def run_job(args, root: Path) -> tuple[float, dict[str, dict], int]:
     """Run the main job with its caches under root -> (wall s, {stage: {start, end}}, exit)."""
     out = args.out or root / "results"
     cmd = [sys.executable, "-m", JOB, "--preset", args.preset, "--cache", str(root / "studies"),
-           "--out", str(out)]  # fmt: skip
+           "--out", str(out), *args.job]  # fmt: skip
     if args.jobs:
         cmd += ["--jobs", str(args.jobs)]
     env = {**os.environ, "HJREACH_CACHE": str(root / "hjreach")}
@@ -127,16 +133,18 @@ def report(rows: dict[str, dict]) -> str:
         " with empty studies and hjreach caches and reads the stage lines). One row per CPU class"
         " measured; each class's stages below.",
         "",
-        "| CPU class | machine | preset | jobs | stages | wall-clock [min] | commit | date |",
-        "|---|---|---|---|---|---|---|---|",
+        "| CPU class | job options | machine | preset | jobs | stages | wall-clock [min] | "
+        "commit | date |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
-    for cls, r in rows.items():
+    for r in rows.values():
         lines.append(
-            f"| {cls} | {r['machine']} | {r['preset']} | {r['jobs']} | {len(r['stages'])} | "
-            f"{r['wall_s'] / 60:.1f} | {r['commit']} | {r['date']} |"
+            f"| {r['cpu_class']} | {r['options'] or '-'} | {r['machine']} | {r['preset']} | "
+            f"{r['jobs']} | {len(r['stages'])} | {r['wall_s'] / 60:.1f} | {r['commit']} | "
+            f"{r['date']} |"
         )
-    for cls, r in rows.items():
-        lines += ["", f"## {cls}", "", f"Wall-clock {r['wall_s']:.0f} s; stage seconds summed "
+    for key, r in rows.items():
+        lines += ["", f"## {key}", "", f"Wall-clock {r['wall_s']:.0f} s; stage seconds summed "
                   f"{sum(s['seconds'] for s in r['stages'].values()):.0f} s.", "",
                   "| stage kind | count | min [s] | median [s] | max [s] | sum [s] |",
                   "|---|---|---|---|---|---|"]  # fmt: skip
@@ -175,7 +183,11 @@ def main(argv=None) -> int:
         needs = stage_needs(root, args.out or root / "results")
     path = args.results / f"{NAME}.json"
     rows = json.loads(path.read_text()) if path.exists() else {}
-    rows[cpu_class()] = {
+    options = " ".join(args.job)
+    key = cpu_class() + (f"; {options}" if options else "")
+    rows[key] = {
+        "cpu_class": cpu_class(),
+        "options": options,
         "machine": machine(),
         "preset": args.preset,
         "jobs": args.jobs or "preset",

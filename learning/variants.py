@@ -87,6 +87,28 @@ class Variant:
         world = {**self.world, **overrides}
         return Variant(f"{self.name}+{extra}", self.why, world, kalman, self.runs, self.evaders)
 
+    def with_runs(self, overrides: Mapping) -> Variant:
+        """The variant with more run overrides ({kind: {field: value}}, --run), merged into
+        its own kind by kind and named after them."""
+        if not overrides:
+            return self
+        flat = []
+
+        def walk(prefix: str, d: Mapping) -> None:
+            for k, v in sorted(d.items()):
+                if isinstance(v, Mapping):
+                    walk(f"{prefix}{k}.", v)
+                else:
+                    flat.append(f"{prefix}{k}={json.dumps(v)}")
+
+        walk("", overrides)
+        runs = dict(self.runs)
+        for kind, over in overrides.items():
+            runs[kind] = _merged_deep(runs.get(kind, {}), over)
+        kalman = dict(self.kalman, initial_var=SPAWN_PRIOR) if self._spawn_prior else self.kalman
+        return Variant(f"{self.name}+{','.join(flat)}", self.why, self.world, kalman, runs,
+                       self.evaders)  # fmt: skip
+
     def data(self) -> dict:
         """The variant as plain data, what a study's preset carries (studies.plan)."""
         plain = {"name": self.name, "world": dict(self.world), "kalman": dict(self.kalman)}
@@ -116,6 +138,14 @@ def _merged(values: Mapping, over: Mapping) -> dict:
     out = dict(values)
     for k, x in over.items():
         out[k] = {**out.get(k, {}), **x} if isinstance(x, Mapping) else copy.deepcopy(x)
+    return out
+
+
+def _merged_deep(values: Mapping, over: Mapping) -> dict:
+    """values with over on top, nested configs merged at every depth."""
+    out = dict(values)
+    for k, x in over.items():
+        out[k] = _merged_deep(out.get(k, {}), x) if isinstance(x, Mapping) else copy.deepcopy(x)
     return out
 
 
@@ -194,10 +224,10 @@ PAPER = combined(
 VARIANTS = {v.name: v for v in (IDEAL, LEGGED, BLIND, RELEASE, PAPER)}
 
 
-def variant(name: str, world: Mapping | None = None) -> Variant:
-    """The named variant, with --world overrides on top."""
+def variant(name: str, world: Mapping | None = None, runs: Mapping | None = None) -> Variant:
+    """The named variant, with --world and --run overrides on top."""
     if name not in VARIANTS:
         raise ConfigError(f"--variant {name!r} is not one of {', '.join(VARIANTS)}")
     v = VARIANTS[name]
     check_overrides("--world", world or {}, WORLD_FIELDS)
-    return v.with_world(dict(world or {}))
+    return v.with_world(dict(world or {})).with_runs(dict(runs or {}))

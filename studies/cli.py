@@ -11,8 +11,8 @@ from pathlib import Path
 from core.atomic import write_text
 from core.checks import ConfigError
 from learning.cli import OneLineParser
-from learning.variants import VARIANTS, variant
-from learning.world.overrides import world_overrides
+from learning.variants import RUN_KINDS, VARIANTS, variant
+from learning.world.overrides import run_overrides, world_overrides
 from studies import pipeline
 from studies.plan import Plan
 from studies.presets import PIPELINE, pipeline_preset
@@ -45,6 +45,15 @@ def add_variant_arguments(ap, out: str) -> None:
         "(VALUE read as JSON); repeatable",
     )
     ap.add_argument(
+        "--run",
+        action="append",
+        default=[],
+        metavar="KIND.FIELD=VALUE",
+        help=f"a training config field over the variant's, KIND one of {', '.join(RUN_KINDS)}, "
+        "e.g. student.loss_forward=rollout or student.net.lstm_hidden=64 (VALUE read as "
+        "JSON); repeatable",
+    )
+    ap.add_argument(
         "--out",
         type=Path,
         help=f"results folder (default: {out}, or {out}-VARIANT in another world)",
@@ -55,7 +64,7 @@ def add_variant_arguments(ap, out: str) -> None:
 def resolve_variant(args) -> dict:
     """The variant of --variant and --world as plain data (Variant.data()); sets args.out to
     its default where --out was not given."""
-    v = variant(args.variant, world_overrides(args.world))
+    v = variant(args.variant, world_overrides(args.world), run_overrides(args.run, RUN_KINDS))
     if args.out is None:
         d = args.default_out
         args.out = d if v.name == "ideal" else d.with_name(f"{d.name}-{_slug(v.name)}")

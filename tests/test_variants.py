@@ -250,3 +250,51 @@ def test_bad_run_or_evader_overrides_are_clear_errors():
         Variant("x", "", evaders={"moon": {}})
     with pytest.raises(ConfigError, match="hold"):
         Variant("x", "", evaders={"random": {"hold": "forever"}})
+
+
+def test_a_run_override_reaches_only_its_kind_of_run_and_names_the_folder(tmp_path, capsys):
+    from learning.world.overrides import run_overrides
+
+    kinds = ("teacher", "student", "direct_ppo")
+    over = run_overrides(["student.loss_forward=rollout", "student.net.lstm_hidden=16"], kinds)
+    assert over == {"student": {"loss_forward": "rollout", "net": {"lstm_hidden": 16}}}
+    ideal, _ = plan_keys("ideal")
+    p = pipeline_preset("smoke")
+    p["seeds"] = [0]
+    v = variant("release", None, over)
+    p["variant"] = v.data()
+    plan = Plan(p)
+    for study in (train_vs_test_matrix, distillation, adaptation, direct_ppo):
+        study.build(plan)
+    stages = {s.name: s for s in plan.all()}
+    values = stages["student/partial-game/s0"].config["values"]
+    # merged into release's own student overrides, nested config field by field
+    assert values["loss_forward"] == "rollout" and values["memory_reset"] == 10
+    assert values["net"]["lstm_hidden"] == 16 and values["net"]["angle"] == "bearing"
+    assert "loss_forward" not in stages["teacher/random/s0"].config["values"]
+    # in the ideal world the students (and what reads them) move, the teachers do not
+    p = pipeline_preset("smoke")
+    p["seeds"] = [0]
+    p["variant"] = variant("ideal", None, {"student": {"loss_forward": "rollout"}}).data()
+    plan = Plan(p)
+    for study in (train_vs_test_matrix, distillation, adaptation, direct_ppo):
+        study.build(plan)
+    keyed = dict(zip([s.name for s in plan.all()], _keys(plan), strict=True))
+    moved = {n for n in ideal if keyed[n] != ideal[n]}
+    assert {n for n in ideal if n.startswith("student/")} <= moved
+    assert not {n for n in moved if n.startswith(("teacher/", "tube", "marl", "direct_ppo/"))}
+    for bad, says in (("student=1", "is not KIND.FIELD=VALUE"), ("critic.lr=1", "KIND one of"),
+                      ("student.loss_forward=both", "is not one of replay, rollout")):  # fmt: skip
+        assert train_vs_test_matrix.main(["--preset", "smoke", "--cache", str(tmp_path / "c"),
+                                          "--run", bad]) == 2  # fmt: skip
+        assert says in capsys.readouterr().err
+    assert not (tmp_path / "c").exists()
+
+    from learning.cli import OneLineParser
+    from studies.cli import add_variant_arguments, resolve_variant
+
+    ap = OneLineParser()
+    add_variant_arguments(ap, "results/x")
+    a = ap.parse_args(["--run", "student.loss_forward=rollout"])
+    assert resolve_variant(a)["runs"] == {"student": {"loss_forward": "rollout"}}
+    assert str(a.out).startswith("results/x-ideal_student.loss_forward=")

@@ -24,6 +24,14 @@ def check_overrides(owner: str, overrides: Mapping, allowed: Iterable[str]) -> N
         raise ConfigError(f"{owner}: {', '.join(unknown)} not among {', '.join(allowed)}")
 
 
+def _value(text: str):
+    """VALUE read as JSON where it parses, else the string."""
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
 def world_overrides(items: Iterable[str]) -> dict:
     """KEY=VALUE strings (VALUE read as JSON where it parses) -> WorldConfig overrides."""
     out = {}
@@ -32,8 +40,25 @@ def world_overrides(items: Iterable[str]) -> dict:
         if not sep or key not in WORLD_FIELDS:
             known = ", ".join(WORLD_FIELDS)
             raise ConfigError(f"--world {text!r} is not KEY=VALUE of a WorldConfig field ({known})")
-        try:
-            out[key] = json.loads(value)
-        except json.JSONDecodeError:
-            out[key] = value
+        out[key] = _value(value)
+    return out
+
+
+def run_overrides(items: Iterable[str], kinds: Iterable[str]) -> dict:
+    """KIND.FIELD=VALUE strings -> {kind: {field: value}}, a variant's run overrides; a dotted
+    FIELD (student.net.lstm_hidden=64) names a field of a nested config. The fields themselves
+    are checked where the variant is built (learning.variants)."""
+    kinds, out = tuple(kinds), {}
+    for text in items:
+        key, sep, value = text.partition("=")
+        kind, dot, name = key.partition(".")
+        if not sep or not dot or not name or kind not in kinds:
+            raise ConfigError(
+                f"--run {text!r} is not KIND.FIELD=VALUE with KIND one of {', '.join(kinds)}"
+            )
+        target = out.setdefault(kind, {})
+        *outer, last = name.split(".")
+        for part in outer:
+            target = target.setdefault(part, {})
+        target[last] = _value(value)
     return out
