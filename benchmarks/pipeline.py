@@ -76,8 +76,10 @@ def run_job(args, root: Path) -> tuple[float, dict[str, dict], int]:
 def kind(name: str) -> str:
     """A stage's kind in the table: its name up to the seed (teacher/random, student/...)."""
     parts = name.split("/")
-    if parts[0] in ("teacher", "student"):
-        return f"{parts[0]} vs {parts[1]}"
+    if parts[0] == "teacher":
+        return f"teacher vs {parts[1]}"
+    if parts[0] == "student":
+        return f"student {parts[1]}"
     return parts[0]
 
 
@@ -144,7 +146,11 @@ def report(rows: dict[str, dict]) -> str:
             f"{r['date']} |"
         )
     for key, r in rows.items():
-        lines += ["", f"## {key}", "", f"Wall-clock {r['wall_s']:.0f} s; stage seconds summed "
+        first = min((s["start"] for s in r["stages"].values()), default=0.0)
+        last = max((s["end"] for s in r["stages"].values()), default=0.0)
+        lines += ["", f"## {key}", "", f"Wall-clock {r['wall_s']:.0f} s: {first:.0f} s before the "
+                  f"first stage started, {r['wall_s'] - last:.0f} s after the last ended (the "
+                  "study's tables and figures); stage seconds summed "
                   f"{sum(s['seconds'] for s in r['stages'].values()):.0f} s.", "",
                   "| stage kind | count | min [s] | median [s] | max [s] | sum [s] |",
                   "|---|---|---|---|---|---|"]  # fmt: skip

@@ -34,16 +34,48 @@ def _stat(name: str) -> Callable[[np.ndarray, np.ndarray], float]:
     return {"capture_rate": rate, "mean_ttc": mean, "median_ttc": median}[name]
 
 
-def resample(fn: Callable[..., float], *arrays: np.ndarray, n: int = 1000, seed: int = 0):
-    """(fn(*arrays), low, high): fn of (seed, ic) arrays, all resampled with the same seeds and
-    the same ICs (so a difference between two pursuers stays paired)."""
-    est = fn(*arrays)
+def _batched(name: str) -> Callable[[np.ndarray, np.ndarray], np.ndarray]:
+    """_stat over a leading axis of draws: (n, s, k) resamples -> (n,), the same numbers as
+    _stat draw by draw. A sum is taken per draw in the order numpy sums one: a[si][:, ii] is
+    Fortran-ordered, and numpy adds it pairwise in memory order, IC by IC with the seeds
+    inside. A median is the middle of the sorted finite values, or the mean of the two
+    middle ones."""
+
+    def rate(cap, t):
+        return cap.reshape(len(cap), -1).mean(axis=1)  # counts: exact in any order
+
+    def mean(cap, t):
+        finite = np.isfinite(t)
+        memory_order = np.ascontiguousarray(np.where(finite, t, 0.0).transpose(0, 2, 1))
+        total = np.array([draw.reshape(-1).sum() for draw in memory_order])
+        count = finite.sum(axis=(1, 2))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(count > 0, total / count, math.nan)
+
+    def median(cap, t):
+        t = t.reshape(len(t), -1)
+        ordered = np.sort(t, axis=1)  # NaNs last
+        count = np.isfinite(t).sum(axis=1)
+        rows = np.arange(len(t))
+        lo = ordered[rows, np.maximum(count - 1, 0) // 2]
+        hi = ordered[rows, np.maximum(count, 1) // 2]
+        out = np.where(count % 2 == 1, lo, (lo + hi) / 2)
+        return np.where(count > 0, out, math.nan)
+
+    return {"capture_rate": rate, "mean_ttc": mean, "median_ttc": median}[name]
+
+
+def _draws(s: int, k: int, n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The bootstrap's n draws of seeds (n, s) and ICs (n, k), in the order one loop draws
+    them (seeds, then ICs, per draw), so every interval stays what it was."""
     rng = np.random.default_rng(seed)
-    s, k = arrays[0].shape
-    draws = []
-    for _ in range(n):
-        si, ii = rng.integers(0, s, s), rng.integers(0, k, k)
-        draws.append(fn(*(a[si][:, ii] for a in arrays)))
+    si, ii = np.empty((n, s), np.int64), np.empty((n, k), np.int64)
+    for j in range(n):
+        si[j], ii[j] = rng.integers(0, s, s), rng.integers(0, k, k)
+    return si, ii
+
+
+def _interval(est: float, draws: np.ndarray) -> tuple[float, float, float]:
     draws = np.asarray(draws, float)
     draws = draws[np.isfinite(draws)]
     if draws.size == 0:
@@ -52,9 +84,28 @@ def resample(fn: Callable[..., float], *arrays: np.ndarray, n: int = 1000, seed:
     return est, float(lo), float(hi)
 
 
+def resample(fn: Callable[..., float], *arrays: np.ndarray, n: int = 1000, seed: int = 0):
+    """(fn(*arrays), low, high): fn of (seed, ic) arrays, all resampled with the same seeds and
+    the same ICs (so a difference between two pursuers stays paired)."""
+    s, k = arrays[0].shape
+    si, ii = _draws(s, k, n, seed)
+    draws = [fn(*(a[si[j]][:, ii[j]] for a in arrays)) for j in range(n)]
+    return _interval(fn(*arrays), draws)
+
+
 def bootstrap(cap: np.ndarray, t: np.ndarray, stat: str, n: int = 1000, seed: int = 0):
     """(estimate, low, high) of a statistic of (seed, ic) arrays of captured / time-to-capture."""
-    return resample(_stat(stat), cap, t, n=n, seed=seed)
+    return bootstraps(cap, t, (stat,), n, seed)[stat]
+
+
+def bootstraps(cap: np.ndarray, t: np.ndarray, stats=STATS, n: int = 1000, seed: int = 0):
+    """{stat: (estimate, low, high)}: resample's numbers for each statistic, from one set of
+    draws computed for all of them at once."""
+    s, k = cap.shape
+    si, ii = _draws(s, k, n, seed)
+    rows, cols = si[:, :, None], ii[:, None, :]
+    drawn = [a[rows, cols] for a in (cap, t)]  # (n, s, k)
+    return {st: _interval(_stat(st)(cap, t), _batched(st)(*drawn)) for st in stats}
 
 
 def summarise(ds: xr.Dataset, n_boot: int = 1000) -> list[dict]:
@@ -70,8 +121,8 @@ def summarise(ds: xr.Dataset, n_boot: int = 1000) -> list[dict]:
                 continue
             cap, t = np.nan_to_num(cap[have]).astype(bool), t[have]
             row = {"pursuer": str(p), "evader": str(e), "seeds": int(have.sum())}
-            for st in STATS:
-                row[st], row[st + "_lo"], row[st + "_hi"] = bootstrap(cap, t, st, n_boot)
+            for st, got in bootstraps(cap, t, STATS, n_boot).items():
+                row[st], row[st + "_lo"], row[st + "_hi"] = got
             if "hji_time" in ds and e == "game":  # the HJI time is the game evader's optimum
                 h = ds.hji_time.values
                 ratio = t / h[None, :]
@@ -102,8 +153,8 @@ def oracle_rows(ds: xr.Dataset, n_boot: int = 1000) -> list[dict]:
     for label, e, t in pairs:
         t = np.asarray(t, float)[None, :]
         row = {"pursuer": label, "evader": e, "seeds": 0}
-        for st in STATS:
-            row[st], row[st + "_lo"], row[st + "_hi"] = bootstrap(np.isfinite(t), t, st, n_boot)
+        for st, got in bootstraps(np.isfinite(t), t, STATS, n_boot).items():
+            row[st], row[st + "_lo"], row[st + "_hi"] = got
         rows.append(row)
     return rows
 
