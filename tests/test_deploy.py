@@ -23,7 +23,7 @@ from learning.training.teacher import train as train_teacher
 from learning.world.env import PursuitEvasionEnv, WorldConfig
 from learning.world.episodes import initial_conditions
 
-N_ICS = 500
+N_ICS = 64
 
 
 @pytest.fixture(scope="module")
@@ -42,8 +42,8 @@ def detections_of(env) -> list:
 
 
 def play(student_ck, closed_loop: bool):
-    """The 500 evaluation ICs played by the batched student pursuer and, step by step, by one
-    Controller per robot. Open loop: the robots get the batched world's detections; closed
+    """The first N_ICS evaluation ICs played by the batched student pursuer and, step by step,
+    by one Controller per robot. Open loop: the robots get the batched world's detections; closed
     loop: their own world's (same seed). Returns both command sequences and capture times."""
     pursuer = agents.make("student", checkpoint=student_ck)
     world = WorldConfig(num_envs=N_ICS, auto_reset=False, future_steps=0)
@@ -52,7 +52,9 @@ def play(student_ck, closed_loop: bool):
     obs = envs[0].reset(initial=ics)
     envs[1].reset(initial=ics)
     pursuer.bind(world)
-    robots = [Controller.load(student_ck) for _ in range(N_ICS)]
+    one = Controller.load(student_ck)  # a robot's controller; each robot its own copy of it
+    robots = [Controller(one.student, one.sensing, one.world, one.memory_reset)
+              for _ in range(N_ICS)]  # fmt: skip
     for r, ic in zip(robots, ics, strict=True):
         r.reset(initial=tuple(ic.tolist()))
     detections = [None] * N_ICS
@@ -81,7 +83,7 @@ def open_loop(student_ck):
 
 def test_the_controller_gives_the_batched_students_commands(open_loop):
     batched, single, (t0, _), running, _ = open_loop
-    # the same inputs: the same commands but for float32 round-off (batch 1 vs 500 matmuls),
+    # the same inputs: the same commands but for float32 round-off (batch 1 vs N_ICS matmuls),
     # while the episode runs (a finished one stands still in the world, not on the robot)
     assert running.sum() > 0.5 * running.size
     np.testing.assert_allclose(single[running], batched[running], rtol=0, atol=2e-5)

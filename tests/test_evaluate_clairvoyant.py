@@ -87,3 +87,20 @@ def test_bound_is_physically_possible(with_bound):
 def test_reactive_evaders_get_no_bound():
     ds = evaluate(["pure-pursuit"], ["fov-evader"], n_ic=3, clairvoyant=True, sensing=None)
     assert np.isnan(ds.clairvoyant_time.values).all()
+
+
+def test_one_arc_on_floats_is_the_batched_arc_to_the_bit():
+    """arc's path for one state (plain floats, numpy's sin and cos on one number) is the
+    batched path's arithmetic on a batch of one, so the bound is the number it was."""
+    from learning.eval.clairvoyant import arc
+
+    rng = np.random.default_rng(3)
+    states = rng.normal(size=(3000, 3)) * 5
+    u = np.c_[rng.uniform(0.0, 3.0, 3000), rng.uniform(-3.0, 3.0, 3000)]
+    u[::5, 1] = 0.0  # straight: sinc(0) = 1
+    u[1::7, 1] = 1e-13  # below the sinc guard
+    pairs = list(zip(states, u, strict=True))
+    batched = np.stack([arc(s[None], v[None], 0.07)[0] for s, v in pairs])
+    one = np.stack([arc(s, v, 0.07) for s, v in pairs])
+    np.testing.assert_array_equal(one, batched)
+    assert not np.array_equal(one, states)

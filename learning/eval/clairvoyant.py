@@ -52,6 +52,8 @@ class Intercept:
 
 def arc(state: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
     """Exact unicycle arc step (numpy, batched over leading dims)."""
+    if state.ndim == 1 and np.ndim(u) == 1:
+        return _arc1(state, u, h)
     a = 0.5 * h * u[..., 1]
     s = np.where(np.abs(a) < 1e-12, 1.0, np.sin(a) / np.where(a == 0, 1.0, a))
     chord = u[..., 0] * h * s
@@ -64,6 +66,18 @@ def arc(state: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
         ),
         -1,
     )
+
+
+def _arc1(state: np.ndarray, u: np.ndarray, h: float) -> np.ndarray:
+    """arc of one state, on floats: the same IEEE operations and numpy's own sin and cos, so
+    the same bits, without the array machinery (the clairvoyant search takes ~1e5 steps)."""
+    x, y, th = state.tolist()
+    v, w = u.tolist() if isinstance(u, np.ndarray) else (float(u[0]), float(u[1]))
+    a = 0.5 * h * w
+    s = 1.0 if abs(a) < 1e-12 else float(np.sin(a)) / a
+    chord = v * h * s
+    mid = th + a
+    return np.array((x + chord * float(np.cos(mid)), y + chord * float(np.sin(mid)), th + 2 * a))
 
 
 def simulate(start: np.ndarray, controls: np.ndarray, h: float) -> np.ndarray:

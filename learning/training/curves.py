@@ -42,13 +42,21 @@ def plot_curves(
     runs: dict[str, Sequence[dict]],
     path: str | os.PathLike,
     metrics: Sequence[str] = ("reward", "capture_rate", "value_loss", "surrogate_loss"),
+    quick: bool = False,
 ) -> Path:
     """One row per metric, columns: against env steps and against wall-clock minutes; one line
-    per run (label -> rows)."""
+    per run (label -> rows). quick: the x axes shared down each column and fixed margins in
+    place of matplotlib's constrained layout, 0.8 s instead of 1.8 s for five rows on the Zen 2
+    EPYC (every training run draws its own, learning.training.loop)."""
     metrics = [m for m in metrics if any(m in r for rows in runs.values() for r in rows)]
+    height = 2.6 * len(metrics)
     fig, axes = plt.subplots(
-        len(metrics), 2, figsize=(10, 2.6 * len(metrics)), squeeze=False, constrained_layout=True
-    )
+        len(metrics), 2, figsize=(10, height), squeeze=False, constrained_layout=not quick,
+        sharex="col" if quick else False,
+    )  # fmt: skip
+    if quick:  # margins in inches: tick labels and the y label left, the x label below
+        fig.subplots_adjust(left=0.9 / 10, right=0.98, bottom=0.55 / height, top=1 - 0.15 / height,
+                            hspace=0.45 / 2.6, wspace=0.2)  # fmt: skip
     for label, rows in runs.items():
         steps = [r["env_steps"] for r in rows]
         minutes = [r["wall_s"] / 60 for r in rows]
