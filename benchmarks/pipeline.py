@@ -13,12 +13,17 @@ options, so a run on another class adds its row beside this one's.
 --out: where the study writes its results (default a temporary folder; `--out
 results/train_vs_test_matrix` commits them from the same run); --keep: keep the caches there
 (it must be empty or absent) instead of deleting them. Any other option goes to the job as it
-is (--variant, --world, --run, --seeds), and is named in the row.
+is (--variant, --world, --run, --seeds), and is named in the row. --baseline SUMMARY: a
+summary.csv of the same job made before (e.g. results/train_vs_test_matrix/summary.csv); the
+row then says, cell by cell, where this run's capture rate and mean time-to-capture fall
+against the baseline's 95 % intervals (a student against its training evader or the random
+evader must be within or better; the other cells within).
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import os
 import re
@@ -44,6 +49,7 @@ def parse_args(argv=None) -> argparse.Namespace:
     ap.add_argument("--out", type=Path, help="the study's results folder (default: temporary)")
     ap.add_argument("--keep", type=Path, help="keep the caches in this empty folder")
     ap.add_argument("--results", type=Path, default=RESULTS)
+    ap.add_argument("--baseline", type=Path, help="a summary.csv to hold this run's cells against")
     args, job = ap.parse_known_args(argv)
     args.job = job
     return args
@@ -127,6 +133,65 @@ def stage_needs(root: Path, out: Path) -> dict[str, list[str]]:
     return needs
 
 
+def _cells(path: Path) -> dict[tuple[str, str], dict]:
+    with open(path, newline="") as f:
+        return {(r["pursuer"], r["evader"]): r for r in csv.DictReader(f)}
+
+
+def quality(new: Path, baseline: Path) -> list[dict]:
+    """Per (pursuer, evader) cell of the baseline: where the new capture rate and mean time
+    fall against its 95 % intervals: "within", "better" (a higher rate, a shorter time),
+    "worse", or "n/a" (a mean time on one side only: no captures on the other). own: a
+    student's training evader or the random evader (must not be worse)."""
+    old, got = _cells(baseline), _cells(new)
+    out = []
+    for (p, e), b in old.items():
+        if (p, e) not in got or p.startswith("oracle"):
+            continue
+        n = got[(p, e)]
+        student = p.split("-", 1)[0] in ("full", "partial")
+        row = {"pursuer": p, "evader": e, "own": student and (e == "random" or p.endswith("-" + e))}
+        for stat, better in (("capture_rate", 1), ("mean_ttc", -1)):
+            v, lo, hi = (float(n[stat]), float(b[stat + "_lo"]), float(b[stat + "_hi"]))
+            row[stat] = v
+            row[stat + "_base"] = (float(b[stat]), lo, hi)
+            if not (v == v and lo == lo):  # nan: no captured episode on one side
+                row[stat + "_where"] = "within" if v != v and lo != lo else "n/a"
+            elif lo - 1e-12 <= v <= hi + 1e-12:
+                row[stat + "_where"] = "within"
+            else:
+                row[stat + "_where"] = "better" if (v - (lo + hi) / 2) * better > 0 else "worse"
+        out.append(row)
+    return out
+
+
+def quality_lines(cells: list[dict], baseline: str) -> list[str]:
+    where = ("capture_rate_where", "mean_ttc_where")
+    moved = [c for c in cells if any(c[w] != "within" for w in where)]
+    bad = [c for c in cells if c["own"] and any(c[w] == "worse" for w in where)]
+    lines = [
+        "",
+        f"Quality against `{baseline}` (95 % intervals): {len(cells) - len(moved)} of "
+        f"{len(cells)} cells within on both capture rate and mean time; cells of a student "
+        f"against its own or the random evader that are worse: {len(bad)}.",
+    ]
+    if moved:
+        lines += [
+            "",
+            "| pursuer | evader | capture rate (baseline [95 %]) | mean t [s] (baseline [95 %]) |",
+            "|---|---|---|---|",
+        ]
+        for c in moved:
+            cr, tt = c["capture_rate_base"], c["mean_ttc_base"]
+            lines.append(
+                f"| {c['pursuer']} | {c['evader']}{' (own)' if c['own'] else ''} | "
+                f"{c['capture_rate']:.3f}, {c['capture_rate_where']} ({cr[0]:.3f} [{cr[1]:.3f}, "
+                f"{cr[2]:.3f}]) | {c['mean_ttc']:.2f}, {c['mean_ttc_where']} ({tt[0]:.2f} "
+                f"[{tt[1]:.2f}, {tt[2]:.2f}]) |"
+            )
+    return lines
+
+
 def report(rows: dict[str, dict]) -> str:
     lines = [
         "# The main job from an empty cache",
@@ -165,6 +230,8 @@ def report(rows: dict[str, dict]) -> str:
                 f"{n} ({r['stages'][n]['start']:.0f}-{r['stages'][n]['end']:.0f} s)" for n in path
             )
             lines += ["", f"Critical path (each stage's need that ended last): {steps}."]
+        if r.get("quality"):
+            lines += quality_lines(r["quality"], r["baseline"])
     return "\n".join(lines) + "\n"
 
 
@@ -186,7 +253,9 @@ def main(argv=None) -> int:
         if code != 0:
             sys.stderr.write(f"benchmarks.pipeline: the main job exited with {code}\n")
             return code
-        needs = stage_needs(root, args.out or root / "results")
+        out = args.out or root / "results"
+        needs = stage_needs(root, out)
+        cells = quality(out / "summary.csv", args.baseline) if args.baseline else []
     path = args.results / f"{NAME}.json"
     rows = json.loads(path.read_text()) if path.exists() else {}
     options = " ".join(args.job)
@@ -202,6 +271,8 @@ def main(argv=None) -> int:
         "kinds": by_kind(stages),
         "critical_path": critical_path(stages, needs),
         "commit": commit(),
+        "baseline": str(args.baseline) if args.baseline else "",
+        "quality": cells,
         "date": time.strftime("%Y-%m-%d"),
     }
     text = report(rows)
