@@ -1,5 +1,5 @@
-"""studies.claims on its smoke preset: every claim in the five world variants, on one cache
-that the variants share where they may."""
+"""studies.claims on its smoke preset: every claim in the five world variants, on caches that
+the variants share where they may."""
 
 from __future__ import annotations
 
@@ -7,7 +7,7 @@ from pathlib import Path
 
 import xarray as xr
 
-from studies import claims
+from studies import claims, pipeline
 from studies.cli import preset_of
 
 
@@ -15,45 +15,78 @@ def stage_folders(cache: Path, kind: str) -> set[str]:
     return {p.parent.name for p in cache.glob(f"{kind}/*/stage.json")}
 
 
-def test_claims_smoke_in_every_variant(tmp_path, monkeypatch, capsys):
+def run_claims(tmp_path, monkeypatch, capsys, variants: list[str]):
     monkeypatch.setenv("HJREACH_CACHE", str(tmp_path / "hjreach"))
     cache, out = tmp_path / "cache", tmp_path / "claims"
     args = ["--preset", "smoke", "--cache", str(cache), "--out", str(out)]
-    assert claims.main([*args, "--variants", "ideal"]) == 0
-    capsys.readouterr()
-    teachers_ideal = stage_folders(cache, "teacher")
-    tubes_ideal = stage_folders(cache, "tube")
-    every = ["ideal", "blind", "legged", "release", "paper"]
-    assert claims.main([*args, "--variants", ",".join(every)]) == 0
-    text = capsys.readouterr().out
+    assert claims.main([*args, "--variants", ",".join(variants)]) == 0
+    return cache, out, capsys.readouterr().out
 
-    # blind differs from ideal only in sensing: it trained no teacher and solved no tube
-    # (legged, release and paper, whose worlds differ, did both), and what no sensing stage
-    # feeds is the same
-    stages, _ = claims.plan_variant(dict(preset_of("smoke"), size="smoke"), "blind")
-    n_teachers = sum(s.run.endswith(":teacher") for s in stages)
-    teachers = stage_folders(cache, "teacher")
-    assert len(teachers_ideal) == n_teachers
-    assert len(teachers) == 4 * n_teachers and teachers_ideal < teachers
-    assert len(stage_folders(cache, "tube")) == 4 * len(tubes_ideal) == 4
 
+def check_the_claims_table(out: Path, text: str, variants: list[str]):
     ds = xr.load_dataset(out / "claims.nc", engine="h5netcdf")
-    assert list(ds.variant.values) == every
+    assert list(ds.variant.values) == variants
     for cid in ("C1 speed", "C1 reward", "C2", "C3", "C4", "C5 pi_rand", "C6 full", "C7"):
         assert cid in ds.claim.values
     assert set(ds.verdict.values.ravel()) <= {"yes", "partly", "no", "-"}
-    c3 = ds.sel(claim="C3")  # full observation: the same stages in ideal and blind
-    assert float(c3.estimate.sel(variant="ideal")) == float(c3.estimate.sel(variant="blind"))
-    assert float(c3.estimate.sel(variant="ideal")) != float(c3.estimate.sel(variant="legged"))
-    c7 = ds.sel(claim="C7")  # direct PPO on the filter: its own run in blind
+    c7 = ds.sel(claim="C7")  # direct PPO on the filter: its own run in every sensing world
     assert (c7.low <= c7.estimate).all() and (c7.estimate <= c7.high).all()
-
     md = (out / "claims.md").read_text()
-    assert "| claim | headline measure | ideal | blind | legged | release | paper |" in md
+    assert f"| claim | headline measure | {' | '.join(variants)} |" in md
     assert "| variant | lookahead teacher (vs random) | partial student of it (vs random) |" in md
     assert md.strip() == text.strip()
     assert (out / "claims.png").stat().st_size > 10_000
     assert (out / "command.txt").read_text().startswith("python -m studies.claims --preset smoke")
+    return ds
+
+
+def smoke_teacher_keys(name: str) -> set[str]:
+    stages, _ = claims.plan_variant(dict(preset_of("smoke"), size="smoke"), name)
+    keys = pipeline.keys(stages)
+    return {keys[s.name] for s in stages if s.run.endswith(":teacher")}
+
+
+# The five variants in two tests, so that the two test workers run them side by side; what
+# they could share across the halves is checked on the plan's keys (nothing: their worlds
+# differ), what they share within a half on the cache.
+
+
+def test_claims_smoke_in_ideal_blind_and_legged(tmp_path, monkeypatch, capsys):
+    cache, out, _ = run_claims(tmp_path, monkeypatch, capsys, ["ideal"])
+    teachers_ideal = stage_folders(cache, "teacher")
+    tubes_ideal = stage_folders(cache, "tube")
+    every = ["ideal", "blind", "legged"]
+    cache, out, text = run_claims(tmp_path, monkeypatch, capsys, every)
+
+    # blind differs from ideal only in sensing: it trained no teacher and solved no tube
+    # (legged, whose world differs, did both), and what no sensing stage feeds is the same
+    stages, _ = claims.plan_variant(dict(preset_of("smoke"), size="smoke"), "blind")
+    n_teachers = sum(s.run.endswith(":teacher") for s in stages)
+    teachers = stage_folders(cache, "teacher")
+    assert len(teachers_ideal) == n_teachers
+    assert len(teachers) == 2 * n_teachers and teachers_ideal < teachers
+    assert len(stage_folders(cache, "tube")) == 2 * len(tubes_ideal) == 2
+    assert smoke_teacher_keys("blind") == teachers_ideal
+
+    ds = check_the_claims_table(out, text, every)
+    c3 = ds.sel(claim="C3")  # full observation: the same stages in ideal and blind
+    assert float(c3.estimate.sel(variant="ideal")) == float(c3.estimate.sel(variant="blind"))
+    assert float(c3.estimate.sel(variant="ideal")) != float(c3.estimate.sel(variant="legged"))
+
+
+def test_claims_smoke_in_release_and_paper(tmp_path, monkeypatch, capsys):
+    every = ["release", "paper"]
+    cache, out, text = run_claims(tmp_path, monkeypatch, capsys, every)
+    teachers = stage_folders(cache, "teacher")
+    release, paper = smoke_teacher_keys("release"), smoke_teacher_keys("paper")
+    assert teachers == release | paper and len(teachers) == 2 * len(release)
+    assert len(stage_folders(cache, "tube")) == 2
+    # neither shares a teacher with the ideal, blind or legged worlds of the other half
+    others = smoke_teacher_keys("ideal") | smoke_teacher_keys("legged")
+    assert not teachers & others
+    ds = check_the_claims_table(out, text, every)
+    c3 = ds.sel(claim="C3")
+    assert float(c3.estimate.sel(variant="release")) != float(c3.estimate.sel(variant="paper"))
 
 
 def test_claims_rejects_unknown_or_repeated_variants(tmp_path, capsys):
