@@ -13,7 +13,7 @@ from __future__ import annotations
 from learning.training.student import StudentConfig
 from learning.training.teacher import TeacherConfig
 from learning.variants import run_values
-from studies.pipeline import Stage
+from studies.pipeline import PipelineError, Stage
 
 TRAIN_EVADERS = ("random", "marl", "game")
 TEST_EVADERS = ("random", "marl", "game", "dubins", "fov-evader")
@@ -51,7 +51,14 @@ class Plan:
         self.add(Stage("tube", S + "tube", {"game": self.game, **self._world_part()}))
 
     def add(self, stage: Stage) -> str:
-        self.stages.setdefault(stage.name, stage)
+        """Plan the stage (once: a study may ask for a stage another already planned); a
+        different stage under a name already planned is refused."""
+        planned = self.stages.setdefault(stage.name, stage)
+        if planned != stage:
+            raise PipelineError(
+                f"two different stages are named {stage.name!r}: {planned.run} with "
+                f"{dict(planned.config)} and {stage.run} with {dict(stage.config)}"
+            )
         return stage.name
 
     def _world_part(self) -> dict:

@@ -135,3 +135,18 @@ def test_a_bumped_code_version_changes_the_key_of_its_stages_and_all_below(monke
     assert [n for n in before if bumped[n] != before[n]] == ["d"]
     monkeypatch.setitem(toys.VERSIONS, "add", 1)
     assert all(pipeline.keys(plan)[n] != before[n] for n in before)
+
+
+def test_a_plan_refuses_two_different_stages_of_one_name():
+    from studies.plan import Plan
+    from studies.presets import pipeline_preset
+
+    plan = Plan(pipeline_preset("smoke"))
+    name = plan.student("random", "partial", 0)
+    assert plan.student("random", "partial", 0) == name  # the same stage again: planned once
+    n = len(plan.stages)
+    other = plan.stages[name]
+    clash = pipeline.Stage(name, other.run, {**other.config, "extra": 1}, other.needs)
+    with pytest.raises(pipeline.PipelineError, match="two different stages are named"):
+        plan.add(clash)
+    assert len(plan.stages) == n and plan.stages[name] == other
