@@ -209,8 +209,8 @@ class _Track:
         return {**ep, **labels, "last": len(snaps) - 1}
 
 
-class _Rendering:
-    """render_mode, render() and close() of an env over a _Batch (self._b): the episode
+class Rendering:
+    """render_mode, render() and close() of an env over a Batch (self._b): the episode
     viewer's drawing (learning.eval.replay.draw_state) of each environment's episode so far."""
 
     FIGSIZE, DPI = (5.0, 5.0), 96  # a 480 x 480 frame
@@ -297,7 +297,7 @@ class _Rendering:
         super().close(**kwargs)
 
 
-class _Batch:
+class Batch:
     """What the envs share: the world, its view, the reset of the environments that finished,
     and the track render() draws."""
 
@@ -377,7 +377,7 @@ def _labels(evader) -> dict:
     return {"pursuer": "agent", "evader": evader if isinstance(evader, str) else evader.__name__}
 
 
-class PursuitEnv(_Rendering, gymnasium.Env):
+class PursuitEnv(Rendering, gymnasium.Env):
     """One pursuer against one evader (see the module docstring)."""
 
     metadata = {"render_modes": RENDER_MODES, "render_fps": 5.0}
@@ -385,7 +385,7 @@ class PursuitEnv(_Rendering, gymnasium.Env):
     def __init__(self, evader: str = "random", sensing=None, privileged: bool = False,
                  world: dict | None = None, variant: str | None = None,
                  render_mode: str | None = None, **evader_params):  # fmt: skip
-        self._b = _Batch(type(self), 1, evader, sensing, privileged, world, evader_params, variant)
+        self._b = Batch(type(self), 1, evader, sensing, privileged, world, evader_params, variant)
         self.observation_space = self._b.view.observation_space
         self.action_space = self._b.view.action_space
         self._init_render(render_mode, RENDER_MODES, _labels(evader))
@@ -404,7 +404,7 @@ class PursuitEnv(_Rendering, gymnasium.Env):
         return obs[0], float(r[0]), bool(term[0]), bool(trunc[0]), {}
 
 
-class PursuitVectorEnv(_Rendering, VectorEnv):
+class PursuitVectorEnv(Rendering, VectorEnv):
     """num_envs pursuers in one batched world, reset in the same step (SAME_STEP)."""
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": ["rgb_array"],
@@ -415,7 +415,7 @@ class PursuitVectorEnv(_Rendering, VectorEnv):
                  variant: str | None = None, render_mode: str | None = None,
                  **evader_params):  # fmt: skip
         self.num_envs = num_envs
-        self._b = _Batch(
+        self._b = Batch(
             type(self), num_envs, evader, sensing, privileged, world, evader_params, variant
         )
         self.single_observation_space = self._b.view.observation_space

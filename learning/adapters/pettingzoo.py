@@ -22,7 +22,7 @@ from pettingzoo import ParallelEnv
 
 from evaders.base import Evader
 from evaders.marl import MarlActorConfig
-from learning.adapters.gymnasium import RENDER_MODES, _Batch, _Rendering, command_box
+from learning.adapters.gymnasium import RENDER_MODES, Batch, Rendering, command_box
 
 
 class _Puppet(Evader):
@@ -49,7 +49,7 @@ def parallel_env(**kwargs):
     return PursuitParallelEnv(**kwargs)
 
 
-class PursuitParallelEnv(_Rendering, ParallelEnv):
+class PursuitParallelEnv(Rendering, ParallelEnv):
     """Agents "pursuer" and "evader", both acting from outside, in one world (see the module
     docstring)."""
 
@@ -60,7 +60,7 @@ class PursuitParallelEnv(_Rendering, ParallelEnv):
                  evader_features=("rel_pursuer", "time_to_go"),
                  variant: str | None = None, render_mode: str | None = None):  # fmt: skip
         self._features = MarlActorConfig(features=tuple(evader_features))
-        self._b = _Batch(type(self), 1, _Puppet, sensing, False, world, {}, variant)
+        self._b = Batch(type(self), 1, _Puppet, sensing, False, world, {}, variant)
         evader_obs = spaces.Box(-np.inf, np.inf, (self._features.obs_dim,), np.float32)
         self._spaces = {
             "pursuer": (self._b.view.observation_space, self._b.view.action_space),
