@@ -229,7 +229,17 @@ def report(rows: dict[str, dict]) -> str:
             steps = ", ".join(
                 f"{n} ({r['stages'][n]['start']:.0f}-{r['stages'][n]['end']:.0f} s)" for n in path
             )
+            waits = [
+                f"{b} {r['stages'][b]['start'] - r['stages'][a]['end']:.0f} s"
+                for a, b in zip(path, path[1:], strict=False)
+                if r["stages"][b]["start"] - r["stages"][a]["end"] > 5
+            ]
             lines += ["", f"Critical path (each stage's need that ended last): {steps}."]
+            if waits:
+                lines.append(
+                    "Waiting for a free worker after their needs had ended (the job is bound "
+                    f"by its workers there, not its graph): {', '.join(waits)}."
+                )
         if r.get("quality"):
             lines += quality_lines(r["quality"], r["baseline"])
     return "\n".join(lines) + "\n"
