@@ -80,7 +80,8 @@ def run_job(args, root: Path) -> tuple[float, dict[str, dict], int]:
 
 
 def kind(name: str) -> str:
-    """A stage's kind in the table: its name up to the seed (teacher/random, student/...)."""
+    """A stage's row in the table: teacher/random/s0 -> "teacher vs random",
+    student/partial-game/s2 -> "student partial-game", eval/... -> "eval"."""
     parts = name.split("/")
     if parts[0] == "teacher":
         return f"teacher vs {parts[1]}"
@@ -101,7 +102,7 @@ def by_kind(stages: dict[str, dict]) -> list[dict]:
             "median_s": statistics.median(v),
             "max_s": max(v),
             "sum_s": sum(v),
-        }  # fmt: skip
+        }
         for k, v in sorted(groups.items(), key=lambda kv: -sum(kv[1]))
     ]
 

@@ -82,32 +82,25 @@ class Variant:
         follows the new world's spawn rule."""
         if not overrides:
             return self
-        extra = ",".join(f"{k}={json.dumps(v)}" for k, v in sorted(overrides.items()))
-        kalman = dict(self.kalman, initial_var=SPAWN_PRIOR) if self._spawn_prior else self.kalman
-        world = {**self.world, **overrides}
-        return Variant(f"{self.name}+{extra}", self.why, world, kalman, self.runs, self.evaders)
+        return self._with(_named(overrides), world={**self.world, **overrides})
 
     def with_runs(self, overrides: Mapping) -> Variant:
         """The variant with more run overrides ({kind: {field: value}}, --run), merged into
         its own kind by kind and named after them."""
         if not overrides:
             return self
-        flat = []
-
-        def walk(prefix: str, d: Mapping) -> None:
-            for k, v in sorted(d.items()):
-                if isinstance(v, Mapping):
-                    walk(f"{prefix}{k}.", v)
-                else:
-                    flat.append(f"{prefix}{k}={json.dumps(v)}")
-
-        walk("", overrides)
         runs = dict(self.runs)
         for kind, over in overrides.items():
-            runs[kind] = _merged_deep(runs.get(kind, {}), over)
+            runs[kind] = _merged(runs.get(kind, {}), over)
+        return self._with(_named(overrides), runs=runs)
+
+    def _with(self, extra: str, **changes) -> Variant:
+        """This variant named `name+extra` with some groups replaced; its spawn prior is
+        resolved again against the (new) world."""
         kalman = dict(self.kalman, initial_var=SPAWN_PRIOR) if self._spawn_prior else self.kalman
-        return Variant(f"{self.name}+{','.join(flat)}", self.why, self.world, kalman, runs,
-                       self.evaders)  # fmt: skip
+        groups = {"world": self.world, "kalman": kalman, "runs": self.runs,
+                  "evaders": self.evaders, **changes}  # fmt: skip
+        return Variant(f"{self.name}+{extra}", self.why, **groups)
 
     def data(self) -> dict:
         """The variant as plain data, what a study's preset carries (studies.plan)."""
@@ -134,19 +127,20 @@ def combined(name: str, why: str, *parts: Variant) -> Variant:
 
 
 def _merged(values: Mapping, over: Mapping) -> dict:
-    """values with over on top; a nested config (a dict) is updated, not replaced."""
+    """values with over on top; a nested config (a dict) is updated field by field, at every
+    depth, not replaced."""
     out = dict(values)
     for k, x in over.items():
-        out[k] = {**out.get(k, {}), **x} if isinstance(x, Mapping) else copy.deepcopy(x)
+        out[k] = _merged(out.get(k, {}), x) if isinstance(x, Mapping) else copy.deepcopy(x)
     return out
 
 
-def _merged_deep(values: Mapping, over: Mapping) -> dict:
-    """values with over on top, nested configs merged at every depth."""
-    out = dict(values)
-    for k, x in over.items():
-        out[k] = _merged_deep(out.get(k, {}), x) if isinstance(x, Mapping) else copy.deepcopy(x)
-    return out
+def _named(overrides: Mapping, prefix: str = "") -> str:
+    """KEY=VALUE,... of overrides, sorted, a nested one as OUTER.KEY=VALUE (a variant's name)."""
+    return ",".join(
+        _named(v, f"{prefix}{k}.") if isinstance(v, Mapping) else f"{prefix}{k}={json.dumps(v)}"
+        for k, v in sorted(overrides.items())
+    )
 
 
 def run_values(values: dict, kind: str, variant: Mapping | None, sensing: bool = False) -> dict:

@@ -6,10 +6,9 @@ time-to-capture with an uncaptured episode counted at the horizon, cap * ttc + (
 one number, lower is better, that falls both when more episodes are captured and when they are
 captured sooner. A probe *improves* when its score is below the best score before it by more
 than `tolerance` seconds. The run has plateaued once `patience` probes in a row have not
-improved; it stops there (learning.training.loop), and every evaluated row of its history
-of a run with the rule on carries its `eval_score` and `plateau`, the number of probes since the
-last improvement; `converged` reads the rule back from any history with probes (the claims'
-convergence flags).
+improved; it stops there (learning.training.loop). With the rule on, every evaluated row
+carries its `eval_score` and `plateau` (the probes since the last improvement); `converged`
+reads the rule back from any history with probes (the claims' convergence flags).
 
 Why a censored mean and an absolute tolerance: the capture rate saturates at 1 long before the
 times stop falling, and the times alone ignore misses; a relative tolerance would let a slow

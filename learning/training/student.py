@@ -66,8 +66,8 @@ class StudentConfig(presets.RunConfig):
     # the forward the loss differentiates: "replay", the chunk replayed from its first LSTM
     # state once rolled (every step normalised with the statistics of the chunk's end), or
     # "rollout", the rollout's own forward kept with its graph (each step normalised with the
-    # statistics it acted on): the same truncated BPTT without the second forward, ~40 % of
-    # the network's cost per iteration (benchmarks/learning.py)
+    # statistics it acted on): the same truncated BPTT without the second forward (a quick
+    # partial student vs random: 28 % less time, results/benchmarks/pipeline.md for a job)
     loss_forward: str = "replay"
     max_grad_norm: float = 1.0
     fov: float = 1.54  # [rad] the camera of the partial mode
