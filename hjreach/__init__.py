@@ -6,7 +6,16 @@ from hjreach.dynamics import ControlAffineGame  # noqa: E402
 from hjreach.grid import Grid  # noqa: E402
 from hjreach.registry import register_system  # noqa: E402
 from hjreach.sets import Ball, Box  # noqa: E402
-from hjreach.shapes import Cylinder, Rectangle  # noqa: E402
+from hjreach.shapes import (  # noqa: E402
+    Complement,
+    Cylinder,
+    HalfPlane,
+    Intersection,
+    Moving,
+    Polygon,
+    Rectangle,
+    Union,
+)
 from hjreach.solver import (  # noqa: E402
     ACCURACIES,
     SolverDivergedError,
@@ -15,6 +24,7 @@ from hjreach.solver import (  # noqa: E402
     time_to_reach,
 )
 from hjreach.systems import (  # noqa: E402
+    DubinsCar,
     HolonomicGame,
     LaggedUnicycleGame,
     RelativeUnicycleGame,
@@ -25,14 +35,21 @@ __all__ = [
     "ACCURACIES",
     "Ball",
     "Box",
+    "Complement",
     "ControlAffineGame",
     "Cylinder",
+    "DubinsCar",
     "Grid",
+    "HalfPlane",
     "HolonomicGame",
+    "Intersection",
     "LEGGED_TAU",
     "LaggedUnicycleGame",
+    "Moving",
+    "Polygon",
     "Rectangle",
     "RelativeUnicycleGame",
+    "Union",
     "SolverDivergedError",
     "SolverSettings",
     "register_system",

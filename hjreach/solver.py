@@ -27,8 +27,9 @@ from hjreach._version import __version__
 from hjreach.dissipation import get_dissipation, lax_friedrichs
 from hjreach.dynamics import ControlAffineGame
 from hjreach.grid import Grid
+from hjreach.reach_avoid import Constraints, make_project
 from hjreach.schemes import SCHEMES, Differences, get_scheme
-from hjreach.shapes import target_values
+from hjreach.shapes import shape_from_config, target_values
 from hjreach.time_integration import make_advance
 
 MODES = ("tube", "set")
@@ -164,12 +165,25 @@ COMPILER_OPTIONS = {"xla_cpu_prefer_vector_width": "512"}
 
 
 @functools.lru_cache(maxsize=8)
-def compiled_advance(game: ControlAffineGame, grid: Grid, settings: SolverSettings):
-    """make_advance compiled once per (game, grid, settings), with the CPU options above."""
-    advance = make_advance(make_rate(game, grid, settings), settings.integrator, settings.cfl)
-    spec = jax.ShapeDtypeStruct(grid.permuted(storage_order(grid)).shape, jnp.float32)
+def compiled_advance(
+    game: ControlAffineGame, grid: Grid, settings: SolverSettings, constraints: tuple | None = None
+):
+    """make_advance compiled once per (game, grid, settings, reach-avoid kind), with the CPU
+    options above. `constraints` is `Constraints.kind` (None: no sets to hold the value to)."""
+    project, aux = None, ()
+    stored = grid.permuted(storage_order(grid))
+    spec = jax.ShapeDtypeStruct(stored.shape, jnp.float32)
+    if constraints is not None:
+        order = storage_order(grid)
+        axes = stored.broadcast_axes()
+        project = make_project(constraints, [axes[order.index(i)] for i in range(grid.ndim)])
+        moving_target, moving_avoid, has_avoid = constraints
+        n_static = (moving_target is None) + (has_avoid and moving_avoid is None)
+        aux = (spec,) * n_static
+    rate = make_rate(game, grid, settings)
+    advance = make_advance(rate, settings.integrator, settings.cfl, project)
     scalar = jax.ShapeDtypeStruct((), jnp.float32)
-    lowered = advance.lower(spec, scalar, scalar)
+    lowered = advance.lower(spec, scalar, scalar, *aux)
     options = COMPILER_OPTIONS if jax.default_backend() == "cpu" else None
     return lowered.compile(compiler_options=options)
 
@@ -181,8 +195,13 @@ def solve(
     target=None,
     settings: SolverSettings = SolverSettings(),
     progress: bool = True,
+    avoid=None,
 ) -> xr.Dataset:
-    """The value at each time-to-go in `times` (starting at 0), as a labelled Dataset."""
+    """The value at each time-to-go in `times` (starting at 0), as a labelled Dataset.
+
+    `target` (default: the game's own) is the set to reach; `avoid`, a set the state must
+    never enter. With an avoid set or a moving target the value is the reach-avoid tube
+    (`hjreach.reach_avoid`); without, the solve is the plain one, bit for bit."""
     times = np.asarray(times, dtype=np.float64)
     if times.ndim != 1 or times.size < 2 or times[0] != 0:
         raise ValueError("times must be a 1-d sequence of time-to-go starting at 0")
@@ -192,17 +211,32 @@ def solve(
         raise ValueError("times must be strictly increasing")
     check_grid(game, grid, settings)
     target = game.default_target() if target is None else target
-    values0 = target_values(target, grid)
-
-    advance = compiled_advance(game, grid, settings)
     order = storage_order(grid)
+    constraints, aux = None, ()
+    if avoid is not None or getattr(target, "moving", False):
+        constraints = Constraints(target, avoid)
+        if constraints.moving and settings.mode == "tube":
+            raise ValueError(
+                "a moving target or avoid set needs mode 'set': the tube mode's min(0, H) "
+                "holds only for sets that do not move (the projection makes the value a "
+                "tube; hjreach.reach_avoid)"
+            )
+        values0 = constraints.initial(grid)
+        aux = constraints.static_arrays(grid, order)
+    else:
+        values0 = target_values(target, grid)
+
+    if constraints is None:  # the plain solve's own cache entry (benchmarks compile it first)
+        advance = compiled_advance(game, grid, settings)
+    else:
+        advance = compiled_advance(game, grid, settings, constraints.kind)
     back = tuple(order.index(i) for i in range(grid.ndim))
     values = jnp.asarray(np.transpose(values0, order))
     out, steps = [values0], [0]
     bar = _progress(progress, times[-1])
     start = _time.perf_counter()
     for t0, t1 in zip(times[:-1], times[1:], strict=True):
-        values, reached, n = advance(values, jnp.float32(t0), jnp.float32(t1))
+        values, reached, n = advance(values, jnp.float32(t0), jnp.float32(t1), *aux)
         if float(reached) < np.float32(t1) or not bool(jnp.all(jnp.isfinite(values))):
             raise SolverDivergedError(
                 f"values or step sizes became non-finite before time-to-go {t1:g} s: the CFL "
@@ -217,7 +251,9 @@ def solve(
     elapsed = _time.perf_counter() - start
     if bar is not None:
         bar.close()
-    return to_dataset(game, grid, target, times, settings, np.stack(out), steps, elapsed)
+    return to_dataset(
+        game, grid, target, times, settings, np.stack(out), steps, elapsed, avoid=avoid
+    )
 
 
 def _progress(enabled, total):
@@ -228,9 +264,10 @@ def _progress(enabled, total):
     return tqdm(total=float(total), unit="s", desc="hjreach solve", leave=False)
 
 
-def solve_config(game, grid, target, times, settings) -> dict:
-    """Every input that changes the numbers (the cache key is a hash of this)."""
-    return {
+def solve_config(game, grid, target, times, settings, avoid=None) -> dict:
+    """Every input that changes the numbers (the cache key is a hash of this). An avoid set
+    adds its own entry, so the configs of plain solves, and their keys, are as they were."""
+    config = {
         "format_version": FORMAT_VERSION,
         "game": game.to_config(),
         "grid": grid.to_config(),
@@ -238,14 +275,26 @@ def solve_config(game, grid, target, times, settings) -> dict:
         "times": [float(t) for t in times],
         "settings": asdict(settings),
     }
+    if avoid is not None:
+        config["avoid"] = avoid.to_config()
+    return config
 
 
-def to_dataset(game, grid, target, times, settings, values, steps, elapsed) -> xr.Dataset:
+def sets_of(solution: xr.Dataset):
+    """(target, avoid set or None) a solution was solved with, rebuilt from its config."""
+    config = json.loads(solution.attrs["config"])
+    avoid = config.get("avoid")
+    return shape_from_config(config["target"]), avoid and shape_from_config(avoid)
+
+
+def to_dataset(
+    game, grid, target, times, settings, values, steps, elapsed, avoid=None
+) -> xr.Dataset:
     dims = ("time_to_go",) + tuple(grid.names)
     coords = {"time_to_go": ("time_to_go", np.asarray(times, np.float32), {"units": "s"})}
     for name, ax in zip(grid.names, grid.axes, strict=True):
         coords[name] = (name, ax, {"units": "rad" if name == "theta" else "m"})
-    config = solve_config(game, grid, target, times, settings)
+    config = solve_config(game, grid, target, times, settings, avoid)
     attrs = {
         "config": json.dumps(config, sort_keys=True),
         "system": game.name,

@@ -98,10 +98,13 @@ def cached_solve(
     settings: SolverSettings = SolverSettings(),
     directory=None,
     progress: bool = True,
+    avoid=None,
 ) -> tuple[xr.Dataset, str, bool]:
-    """(solution, key, hit): the cached solution if present and intact, else solve and store."""
+    """(solution, key, hit): the cached solution if present and intact, else solve and store.
+    `avoid`: a set to stay out of (a reach-avoid solve, `hjreach.solver.solve`)."""
     target = game.default_target() if target is None else target
-    key = key_of(solve_config(game, grid, target, np.asarray(times, np.float64), settings))
+    times = np.asarray(times, np.float64)
+    key = key_of(solve_config(game, grid, target, times, settings, avoid))
     path = path_of(key, directory)
     if path.exists():
         try:
@@ -112,7 +115,7 @@ def cached_solve(
             except OSError:  # another process moved it first
                 aside = "(moved by another process)"
             sys.stderr.write(f"hjreach: {exc}; moved to {aside}, solving again\n")
-    ds = solve(game, grid, times, target, settings, progress=progress)
+    ds = solve(game, grid, times, target, settings, progress=progress, avoid=avoid)
     save(ds, directory)
     return load(key, directory), key, False
 

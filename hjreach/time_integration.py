@@ -27,9 +27,12 @@ STAGES = {
 }
 
 
-def make_advance(rate, order: int, cfl: float):
-    """advance(values, tau, tau_target) -> (values, tau_reached, steps), TVD-RK of `order` up
-    to target, for rate(values) -> (dV/dtau, the speed the CFL number bounds)."""
+def make_advance(rate, order: int, cfl: float, project=None):
+    """advance(values, tau, tau_target, *aux) -> (values, tau_reached, steps), TVD-RK of
+    `order` up to target, for rate(values) -> (dV/dtau, the speed the CFL number bounds).
+    `project(values, tau, *aux)`, where given, is applied after every full step (the
+    reach-avoid constraints, `hjreach.reach_avoid`), as hj_reachability's value postprocessor
+    is."""
     # TVD-RK stage by stage, unrolled or (LOOPED_ORDERS) one stage per trip of a loop, where
     # the stencils then read a stored stage value; each stage keeps its own expression.
     combine = STAGES[order]
@@ -67,12 +70,14 @@ def make_advance(rate, order: int, cfl: float):
         return jnp.where(cfl_dt >= remaining, tau_target, tau + dt), new, stuck
 
     @jax.jit
-    def advance(values, tau, tau_target):
+    def advance(values, tau, tau_target, *aux):
         """(values, tau reached, steps); tau reached < tau_target means the step broke down."""
 
         def body(carry):
             t, v, n, _ = carry
             t, v, stuck = rk_step(t, v, tau_target)
+            if project is not None:
+                v = project(v, t, *aux)
             return t, v, n + 1, stuck
 
         t, values, steps, _ = jax.lax.while_loop(

@@ -1,0 +1,103 @@
+"""Reach-avoid: a target to reach and a set to stay out of, static or moving.
+
+With l the target's signed distance (negative inside) and a the avoid set's (negative inside),
+the reach-avoid value in time-to-go solves the variational inequality (Fisac et al., 2015,
+"Reach-avoid problems with time-varying dynamics, targets and constraints")
+
+    max( -a(x, tau) - V,  min( l(x, tau) - V,  dV/dtau - H(x, grad V) ) ) = 0,
+
+so V <= 0 where the minimiser can reach the target within tau while the state never enters
+the avoid set, whatever the maximiser does. Discretised as every level-set toolbox does
+(hj_reachability's value postprocessor, helperOC's obstacles, OptimizedDP's
+minVWithVTarget / maxVWithObstacle): after each full Runge-Kutta step to tau_n, the value is
+held at or below the target and at or above the negated avoid distance,
+
+    V <- max( min(V, l(., tau_n)), -a(., tau_n) ),
+
+and the first slice is max(l, -a). Static sets are evaluated once on the grid and read each
+step (two elementwise operations fused into the step's last pass); a moving set is evaluated
+on the grid's broadcast axes inside the compiled loop, at the step's own time-to-go.
+
+The tube mode's min(0, H) says a state that can reach within tau can within any longer tau,
+which holds only for sets that do not move; with a moving set the solve takes mode "set",
+where the projection alone makes the value a tube.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax.numpy as jnp
+import numpy as np
+
+from hjreach.grid import Grid
+from hjreach.shapes import Shape, avoid_values, target_values
+
+
+@dataclass(frozen=True)
+class Constraints:
+    """The sets a reach-avoid solve holds its value to: `target` and (optionally) `avoid`."""
+
+    target: Shape
+    avoid: Shape | None = None
+
+    @property
+    def moving(self) -> bool:
+        return self.target.moving or (self.avoid is not None and self.avoid.moving)
+
+    @property
+    def kind(self) -> tuple:
+        """What the compiled step depends on: the moving sets themselves (evaluated inside
+        it), and only whether there is a static avoid set (its values are an argument)."""
+        avoid = self.avoid
+        return (
+            self.target if self.target.moving else None,
+            avoid if avoid is not None and avoid.moving else None,
+            avoid is not None,
+        )
+
+    def initial(self, grid: Grid) -> np.ndarray:
+        """The first slice, max(l, -a), checked to hold some state that is already done."""
+        values = target_values(self.target, grid)
+        if self.avoid is None:
+            return values
+        values = np.maximum(values, -avoid_values(self.avoid, grid))
+        if not np.any(values <= 0):
+            raise ValueError(
+                f"the target {self.target.to_config()} lies inside the avoid set "
+                f"{self.avoid.to_config()} at every grid point"
+            )
+        return values
+
+    def static_arrays(self, grid: Grid, order: tuple[int, ...]) -> tuple:
+        """The static sets' distances in storage order: the compiled step's extra arguments
+        (the target's, then the avoid set's negated, each only if it does not move)."""
+        out = []
+        if not self.target.moving:
+            out.append(target_values(self.target, grid))
+        if self.avoid is not None and not self.avoid.moving:
+            out.append(-avoid_values(self.avoid, grid))
+        return tuple(jnp.asarray(np.transpose(a, order)) for a in out)
+
+
+def make_project(kind: tuple, cols):
+    """project(values, tau, *static) -> values held to the sets; `cols` are the stored grid's
+    broadcast coordinates, one per game dimension. `kind` is Constraints.kind."""
+    moving_target, moving_avoid, has_avoid = kind
+
+    def project(values, tau, *static):
+        static = list(static)
+        if moving_target is None:
+            target = static.pop(0)
+        else:
+            target = moving_target._sdf(cols, tau, jnp)
+        values = jnp.minimum(values, target)
+        if has_avoid:
+            if moving_avoid is None:
+                floor = static.pop(0)
+            else:
+                floor = -moving_avoid._sdf(cols, tau, jnp)
+            values = jnp.maximum(values, floor)
+        return values
+
+    return project
