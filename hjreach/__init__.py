@@ -9,6 +9,7 @@ from hjreach.sets import Ball, Box  # noqa: E402
 from hjreach.shapes import (  # noqa: E402
     Complement,
     Cylinder,
+    Grown,
     HalfPlane,
     Intersection,
     Moving,
@@ -40,6 +41,7 @@ __all__ = [
     "Cylinder",
     "DubinsCar",
     "Grid",
+    "Grown",
     "HalfPlane",
     "HolonomicGame",
     "Intersection",

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import argparse
-import ast
 import json
 import math
 import sys
@@ -11,45 +10,14 @@ import time
 
 import numpy as np
 
-from hjreach import store
+from hjreach import shape_spec, store
 from hjreach.atomic import save_figure
 from hjreach.dissipation import DISSIPATIONS
 from hjreach.grid import Grid
 from hjreach.plugins import path_of
 from hjreach.registry import SYSTEMS, make_system, system_class
 from hjreach.shapes import Cylinder
-from hjreach.solver import ACCURACIES, MODES, SolverSettings, time_to_reach
-
-_OPS = {
-    ast.Add: float.__add__,
-    ast.Sub: float.__sub__,
-    ast.Mult: float.__mul__,
-    ast.Div: float.__truediv__,
-}
-
-
-def _number(node) -> float:
-    """A number, pi, or +-*/ of those: enough for bounds like -pi or pi/2, and nothing else."""
-    if isinstance(node, ast.Constant) and isinstance(node.value, int | float):
-        return float(node.value)
-    if isinstance(node, ast.Name) and node.id == "pi":
-        return math.pi
-    if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.USub | ast.UAdd):
-        value = _number(node.operand)
-        return -value if isinstance(node.op, ast.USub) else value
-    if isinstance(node, ast.BinOp) and type(node.op) in _OPS:
-        return _OPS[type(node.op)](_number(node.left), _number(node.right))
-    raise ValueError("not a number")
-
-
-def _floats(text: str) -> tuple[float, ...]:
-    out = []
-    for item in text.split(","):
-        try:
-            out.append(_number(ast.parse(item.strip(), mode="eval").body))
-        except (SyntaxError, ValueError, ZeroDivisionError):
-            raise ValueError(f"{item.strip()!r} is not a number (numbers, pi, + - * /)") from None
-    return tuple(out)
+from hjreach.solver import ACCURACIES, MODES, SolverSettings, sets_of, time_to_reach
 
 
 def _ints(text: str) -> tuple[int, ...]:
@@ -86,8 +54,8 @@ def build_solve(args):
                 f"({len(names)} values each: {', '.join(names)})"
             )
     shape = _ints(args.shape) if args.shape else default.shape
-    lo = _floats(args.lo) if args.lo else default.lo
-    hi = _floats(args.hi) if args.hi else default.hi
+    lo = shape_spec.floats(args.lo) if args.lo else default.lo
+    hi = shape_spec.floats(args.hi) if args.hi else default.hi
     for flag, given, got in (("--shape", args.shape, shape), ("--lo", args.lo, lo),
                              ("--hi", args.hi, hi)):  # fmt: skip
         if len(got) != len(names):
@@ -106,8 +74,11 @@ def build_solve(args):
         raise ValueError(f"--save-every must be in (0, horizon], got {args.save_every}")
     n = max(1, round(args.horizon / args.save_every))
     times = np.linspace(0.0, args.horizon, n + 1)
-    target = game.default_target()
+    target = shape_spec.read(args.target, names) or game.default_target()
+    avoid = shape_spec.read(args.avoid, names)
     if args.target_radius is not None:
+        if args.target:
+            raise ValueError("--target-radius resizes the game's own target; give --target or it")
         if not isinstance(target, Cylinder):
             raise ValueError(f"--target-radius needs a round target; this one is {target}")
         target = Cylinder(target.center, args.target_radius, target.dims)
@@ -115,17 +86,23 @@ def build_solve(args):
         for d, c in zip(target.dims, target.center, strict=True):
             if not grid.lo[d] <= c <= grid.hi[d]:
                 raise ValueError(f"target centre {target.center} lies outside the grid")
+    moving = target.moving or (avoid is not None and avoid.moving)
+    if moving and args.mode == "tube":
+        raise ValueError(
+            "a moving --target or --avoid needs --mode set (the tube mode holds only for sets "
+            "that do not move; the reach-avoid projection makes the value a tube)"
+        )
     settings = SolverSettings.with_accuracy(
         args.accuracy, dissipation=args.dissipation, cfl=args.cfl, mode=args.mode
     )
-    return game, grid, times, target, settings
+    return game, grid, times, target, settings, avoid
 
 
 def cmd_solve(args):
-    game, grid, times, target, settings = build_solve(args)
+    game, grid, times, target, settings, avoid = build_solve(args)
     start = time.perf_counter()
     ds, key, hit = store.cached_solve(
-        game, grid, times, target, settings, args.cache_dir, progress=not args.quiet
+        game, grid, times, target, settings, args.cache_dir, progress=not args.quiet, avoid=avoid
     )
     took = time.perf_counter() - start
     print(f"key  {key}")
@@ -160,6 +137,10 @@ def cmd_show(args):
     ds = store.load(args.key, args.cache_dir)
     cfg = json.loads(ds.attrs["config"])
     print(json.dumps(cfg, indent=2))
+    names = cfg["grid"].get("names") or ds["value"].dims[1:]
+    target, avoid = sets_of(ds)
+    print(f"target: {target.spec(names)}")
+    print(f"avoid:  {avoid.spec(names) if avoid is not None else '(none)'}")
     for k in ("solve_seconds", "versions", "content_hash"):
         print(f"{k}: {ds.attrs.get(k)}")
     v = ds["value"].values
@@ -182,9 +163,14 @@ def cmd_plot(args):
         slices = [None]
     else:
         third = ds[dims[2]].values
-        wanted = _floats(args.slices) if args.slices else (-math.pi / 2, 0.0, math.pi / 2, third[0])
+        wanted = (
+            shape_spec.floats(args.slices)
+            if args.slices
+            else (-math.pi / 2, 0.0, math.pi / 2, third[0])
+        )
         slices = sorted({int(np.argmin(np.abs(third - w))) for w in wanted})
     horizon = float(ds.attrs["horizon"])
+    target, avoid = sets_of(ds)
     fig, axes = plt.subplots(1, len(slices), figsize=(4.2 * len(slices) + 1, 4), squeeze=False)
     times = ds["time_to_go"].values
     levels_at = np.unique(np.linspace(0, len(times) - 1, min(5, len(times))).round().astype(int))
@@ -203,6 +189,7 @@ def cmd_plot(args):
         )
         for i in levels_at:
             ax.contour(x, y, v[i].T, levels=[0], colors="w", linewidths=0.8)
+        _draw_sets(ax, ds, dims, k, target, avoid)
         ax.set_aspect("equal")
         ax.set_xlabel(f"{dims[0]} [m]")
         ax.set_ylabel(f"{dims[1]} [m]")
@@ -210,9 +197,29 @@ def cmd_plot(args):
         ax.set_title(title + "\n(grey: not captured within the horizon)", fontsize=9)
         ax.set_facecolor("0.85")
     fig.colorbar(im, ax=axes[0].tolist(), label="time to capture [s]")
-    fig.suptitle(f"{ds.attrs['system']} {args.key}: time to capture; white: zero level sets")
+    sets = "; magenta: the target" + ("; red, hatched: the avoid set" if avoid else "")
+    moving = target.moving or (avoid is not None and avoid.moving)
+    sets += " (at time-to-go 0)" if moving else ""
+    fig.suptitle(
+        f"{ds.attrs['system']} {args.key}: time to capture; white: zero level sets{sets}",
+        fontsize=10,
+    )
     out = args.out or f"{args.key}.png"
     print(save_figure(fig, out, dpi=110))
+
+
+def _draw_sets(ax, ds, dims, k, target, avoid):
+    """The target's and the avoid set's edges on one slice (the other axes at their slice
+    value, or the grid's first point beyond the third)."""
+    axes = [ds[d].values for d in dims]
+    fixed = [a[k if i == 2 and k is not None else 0] for i, a in enumerate(axes)]
+    x, y = np.meshgrid(axes[0], axes[1], indexing="ij")
+    states = np.stack([x, y, *(np.full_like(x, f) for f in fixed[2:])], -1)
+    ax.contour(x, y, target.signed_distance(states), levels=[0], colors="m", linewidths=1.2)
+    if avoid is not None:
+        inside = avoid.signed_distance(states)
+        ax.contourf(x, y, inside, levels=[-np.inf, 0], colors="none", hatches=["////"])
+        ax.contour(x, y, inside, levels=[0], colors="r", linewidths=1.2)
 
 
 def cmd_rm(args):
@@ -252,6 +259,15 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--dissipation", default="global", choices=DISSIPATIONS)
     s.add_argument("--cfl", type=float, default=0.75)
     s.add_argument("--mode", default="tube", choices=MODES)
+    s.add_argument("--target", action="append", default=[], metavar="SHAPE|FILE",
+                   help="the set to reach, instead of the game's own: a shape such as "
+                   "'circle(x=0, y=0, r=0.5)' or a .json/.toml file of shapes (repeatable: "
+                   "their union). Shapes: circle, box, halfplane, polygon, A | B, A & B, ~A, "
+                   "moving(A, t=[...], x=[...]), grown(A, by=M); axes by the system's state "
+                   "names (hjreach.shape_spec)")  # fmt: skip
+    s.add_argument("--avoid", action="append", default=[], metavar="SHAPE|FILE",
+                   help="a set the state must never enter, same syntax (repeatable: their "
+                   "union): a reach-avoid solve")  # fmt: skip
     s.add_argument("--target-radius", type=float, default=None)
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(run=cmd_solve)

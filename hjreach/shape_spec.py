@@ -10,6 +10,7 @@ Axes are named by the system's state names; numbers may be written with pi and +
                                            intersection(A, B), complement(A))
     moving(A, t=[0, 5], x=[0, 2])          A translated along x by 0 at time-to-go 0 and by 2
                                            at 5 s, linearly between (held beyond)
+    grown(A, by=0.1)                       A grown by a margin (a negative one shrinks it)
 
 A file (.json or .toml) holds many shapes, their union: a JSON list, or a "shapes" list in
 either format, each entry a string in this syntax or a shape's config (its "type" and fields).
@@ -26,6 +27,7 @@ from pathlib import Path
 from hjreach.shapes import (
     Complement,
     Cylinder,
+    Grown,
     HalfPlane,
     Intersection,
     Moving,
@@ -111,6 +113,7 @@ def _shape(node, names) -> Shape:
         "halfplane": _halfplane,
         "polygon": _polygon,
         "moving": _moving,
+        "grown": _grown,
     }
     if kind in ("union", "intersection"):
         _no_keywords(node, kind)
@@ -124,7 +127,7 @@ def _shape(node, names) -> Shape:
     if kind not in builders:
         known = ", ".join([*builders, "union", "intersection", "complement"])
         raise _Bad(f"unknown shape {kind!r}; known: {known}")
-    if kind != "moving" and node.args:
+    if kind not in ("moving", "grown") and node.args:
         raise _Bad(f"{kind}(...) takes NAME=VALUE arguments only")
     return builders[kind](node, names)
 
@@ -145,8 +148,11 @@ def _keywords(node, names, extra=()) -> tuple[dict, dict]:
         elif kw.arg in names:
             axes[names.index(kw.arg)] = kw.value
         else:
-            wanted = ", ".join([*names, *extra])
-            raise _Bad(f"{node.func.id}: unknown axis {kw.arg!r}; this system's axes: {wanted}")
+            also = f" (and {', '.join(f'{e}=' for e in extra)})" if extra else ""
+            raise _Bad(
+                f"{node.func.id}: unknown axis {kw.arg!r}; this system's axes: "
+                f"{', '.join(names)}{also}"
+            )
     if not axes:
         raise _Bad(f"{node.func.id} names no axis (this system's: {', '.join(names)})")
     return dict(sorted(axes.items())), other
@@ -211,6 +217,12 @@ def _moving(node, names):
     paths = [_list(v, f"moving {names[d]}", len(times)) for d, v in axes.items()]
     offsets = tuple(tuple(p[k] for p in paths) for k in range(len(times)))
     return Moving(shape, tuple(times), offsets, tuple(axes))
+
+
+def _grown(node, names):
+    if len(node.args) != 1 or [kw.arg for kw in node.keywords] != ["by"]:
+        raise _Bad("grown(SHAPE, by=MARGIN) takes one shape and its margin")
+    return Grown(_shape(node.args[0], names), _num(node.keywords[0].value, "grown by"))
 
 
 def is_file(text: str) -> bool:

@@ -57,6 +57,10 @@ class Shape:
     def __invert__(self):
         return Complement(self)
 
+    def grown(self, margin: float):
+        """The set of points within `margin` of this one (a negative margin shrinks it)."""
+        return Grown(self, margin)
+
 
 def _floats(values) -> tuple[float, ...]:
     return tuple(float(v) for v in values)
@@ -216,7 +220,10 @@ class Polygon(Shape):
         if len(dims) != 2:
             raise ValueError(f"Polygon: lies in two axes, got dims {dims}")
         turns = [_cross(a, b, c) for a, b, c in _corners(vertices)]
-        if not (all(t > 0 for t in turns) or all(t < 0 for t in turns)):
+        # every corner turning the same way, and once around in all (a star turns twice)
+        winding = sum(_turn(a, b, c) for a, b, c in _corners(vertices)) / (2 * np.pi)
+        same_way = all(t > 0 for t in turns) or all(t < 0 for t in turns)
+        if not (same_way and abs(abs(winding) - 1) < 1e-6):
             raise ValueError(
                 f"Polygon: vertices {vertices} are not a strictly convex polygon in order "
                 "(every corner must turn the same way; no repeated or collinear vertices)"
@@ -258,6 +265,12 @@ class Polygon(Shape):
 def _corners(vertices):
     n = len(vertices)
     return [(vertices[i - 1], vertices[i], vertices[(i + 1) % n]) for i in range(n)]
+
+
+def _turn(a, b, c) -> float:
+    """The signed angle the path a -> b -> c turns by at b."""
+    d1, d2 = (b[0] - a[0], b[1] - a[1]), (c[0] - b[0], c[1] - b[1])
+    return float(np.arctan2(d1[0] * d2[1] - d1[1] * d2[0], d1[0] * d2[0] + d1[1] * d2[1]))
 
 
 def _cross(a, b, c) -> float:
@@ -359,6 +372,43 @@ class Complement(Shape):
         return f"~{_operand(self.shape, names)}"
 
 
+@dataclass(frozen=True)
+class Grown(Shape):
+    """The shape grown by `margin` (its signed distance minus the margin; a negative margin
+    shrinks it). Exact where the shape's distance is: outside a grown exact shape, inside a
+    shrunk one. A policy read from a grid of spacing h is accurate to O(h) at a set's edge,
+    and time-optimal paths graze their sets: solving on the avoid set grown, and the target
+    shrunk, by about a cell keeps rollouts out of the real avoid set and into the real target
+    (tests/test_hj_reach_avoid.py)."""
+
+    shape: Shape
+    margin: float
+
+    def __post_init__(self):
+        if not isinstance(self.shape, Shape):
+            raise ValueError(f"Grown: needs a shape, got {self.shape!r}")
+        if not np.isfinite(self.margin):
+            raise ValueError(f"Grown: margin must be finite, got {self.margin}")
+        object.__setattr__(self, "margin", float(self.margin))
+
+    @property
+    def dims(self):
+        return self.shape.dims
+
+    @property
+    def moving(self) -> bool:
+        return self.shape.moving
+
+    def _sdf(self, cols, tau, xp):
+        return self.shape._sdf(cols, tau, xp) - self.margin
+
+    def to_config(self) -> dict:
+        return {"type": "Grown", "shape": self.shape.to_config(), "margin": self.margin}
+
+    def spec(self, names) -> str:
+        return f"grown({self.shape.spec(names)}, by={_num(self.margin)})"
+
+
 def _operand(shape: Shape, names) -> str:
     text = shape.spec(names)
     return f"({text})" if isinstance(shape, Union | Intersection) else text
@@ -431,7 +481,17 @@ class Moving(Shape):
 
 SHAPES = {
     cls.__name__: cls
-    for cls in (Cylinder, Rectangle, HalfPlane, Polygon, Union, Intersection, Complement, Moving)
+    for cls in (
+        Cylinder,
+        Rectangle,
+        HalfPlane,
+        Polygon,
+        Union,
+        Intersection,
+        Complement,
+        Grown,
+        Moving,
+    )
 }
 
 
@@ -444,7 +504,7 @@ def shape_from_config(config: dict) -> Shape:
         return SHAPES[kind](tuple(shape_from_config(s) for s in fields["shapes"]))
     if kind == "Complement":
         return Complement(shape_from_config(fields["shape"]))
-    if kind == "Moving":
+    if kind in ("Moving", "Grown"):
         fields["shape"] = shape_from_config(fields["shape"])
     fields = {k: _tuples(v) if k != "shape" else v for k, v in fields.items()}
     try:
