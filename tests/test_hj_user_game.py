@@ -147,3 +147,41 @@ def test_the_cli_names_what_is_wrong_with_a_system(user_dir):
     out = hjreach(user_dir, "solve", "--system", "my_games:SlowChase", "--param", "speed=1",
                   *GRID, *RUN)  # fmt: skip
     assert out.returncode == 2 and "unknown parameter(s) 'speed'" in out.stderr
+
+
+def test_a_users_game_solves_with_an_avoid_set_from_the_cli(user_dir):
+    """--avoid on a user's own game (a shape and a file of shapes), its own cache entry, the
+    sets in show and on the plot, and the disk kept out of the tube."""
+    plain = solved_key(hjreach(user_dir, "solve", "--system", "my_games:SlowChase", *GRID, *RUN))
+    disk = "circle(x=0.8, y=0, r=0.3)"
+    (user_dir / "walls.toml").write_text(f'shapes = ["{disk}", "box(x=[-1.5, -1.2], y=[-2, 2])"]\n')
+    keys = [
+        solved_key(
+            hjreach(
+                user_dir, "solve", "--system", "my_games:SlowChase", "--avoid", avoid, *GRID, *RUN
+            )
+        )  # fmt: skip
+        for avoid in (disk, str(user_dir / "walls.toml"))
+    ]
+    assert len({plain, *keys}) == 3
+    ds = store.load(keys[0], user_dir / "cache")
+    x, y = np.meshgrid(ds["x"].values, ds["y"].values, indexing="ij")
+    inside = np.hypot(x - 0.8, y) < 0.3
+    assert inside.any() and np.all(ds["value"].values[-1][inside] > 0)  # never in the tube
+    assert np.all(store.load(plain, user_dir / "cache")["value"].values[-1][inside] <= 0)
+    show = hjreach(user_dir, "show", keys[1])
+    assert show.returncode == 0
+    assert "avoid:  circle(x=0.8, y=0.0, r=0.3) | box(x=[-1.5, -1.2], y=[-2.0, 2.0])" in show.stdout
+    import matplotlib.pyplot as plt
+
+    def red_pixels(key):  # the avoid set's edge is drawn in pure red, which viridis lacks
+        png = user_dir / f"{key}.png"
+        assert hjreach(user_dir, "plot", key, "--out", str(png)).returncode == 0
+        img = plt.imread(png)
+        return int(((img[..., 0] > 0.9) & (img[..., 1] < 0.15) & (img[..., 2] < 0.15)).sum())
+
+    assert red_pixels(keys[1]) > 200 and red_pixels(plain) == 0
+    bad = hjreach(user_dir, "solve", "--system", "my_games:SlowChase", "--avoid",
+                  "circle(x=0.8, z=0, r=0.3)", *GRID, *RUN)  # fmt: skip
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+    assert "'circle(x=0.8, z=0, r=0.3)'" in bad.stderr and "unknown axis 'z'" in bad.stderr
