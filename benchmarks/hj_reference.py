@@ -174,12 +174,13 @@ def reference_solve(
     reach-avoid solve through hj_reachability's value postprocessor."""
     hgrid = reference_grid(grid)
     target = game.default_target() if target is None else target
-    values0 = target.signed_distance(np.asarray(hgrid.states, np.float64))
+    states = np.asarray(hgrid.states, np.float64)
+    values0 = target.signed_distance(states)
     post = None
     if avoid is not None or target.moving:
         post = reach_avoid_postprocessor(hgrid, target, avoid)
         if avoid is not None:
-            values0 = np.maximum(values0, -avoid.signed_distance(np.asarray(hgrid.states, np.float64)))
+            values0 = np.maximum(values0, -avoid.signed_distance(states))
     if perturbation:
         noise = np.random.default_rng(0).standard_normal(values0.shape)
         values0 = values0 * (1 + perturbation * noise)

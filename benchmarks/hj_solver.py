@@ -9,6 +9,9 @@ python -m benchmarks.hj_solver [--horizon 20] [--shape 51,51,36] [--quick]
    about 31 minutes here, so it is only run with --large-reference).
 3. Accuracy per second on the holonomic game's exact tube: the reference's very_high error and
    time, and the cheapest of our configurations that reaches that error.
+With --reach-avoid, only: the relative-unicycle game with a keep-out half-ring
+(hjreach.systems.relative_unicycle.keep_out_ring), reach-avoid against plain in one run, both
+solvers (the reference through its value postprocessor), at every accuracy level.
 Writes results/benchmarks/hj_solver.md and .json.
 """
 
@@ -62,12 +65,15 @@ def peak_gflops() -> tuple[float, str]:
     return peak, f"{cores} cores x 2 FMA x {lanes} lanes x 2 flop x {mhz:.0f} MHz"
 
 
-def timed_solve(game, grid, horizon, settings, repeats) -> tuple[float, object, int]:
+def timed_solve(game, grid, horizon, settings, repeats, avoid=None) -> tuple[float, object, int]:
     """(best seconds, solution, steps) of a solve over [0, horizon], compilation excluded."""
-    compiled_advance(game, grid, settings)  # compile outside the timing
-    hjreach.solve(game, grid, [0.0, 0.05], settings=settings, progress=False)
+    if avoid is None:
+        compiled_advance(game, grid, settings)  # compile outside the timing
+    hjreach.solve(game, grid, [0.0, 0.05], settings=settings, progress=False, avoid=avoid)
     seconds, sol = _best_of(
-        lambda: hjreach.solve(game, grid, [0.0, horizon], settings=settings, progress=False),
+        lambda: hjreach.solve(
+            game, grid, [0.0, horizon], settings=settings, progress=False, avoid=avoid
+        ),
         repeats,
     )
     return seconds, sol, int(sol["steps"].values.sum())
@@ -95,11 +101,13 @@ def timed_rows(case, game_cls, shape, extent, horizon, accuracies, repeats):
         yield game, grid, settings, sol, ours_s, row
 
 
-def timed_reference(game, grid, horizon, accuracy, ours_s, steps, repeats):
+def timed_reference(game, grid, horizon, accuracy, ours_s, steps, repeats, avoid=None):
     """The reference's last values over [0, horizon], compilation excluded, and its timing
     fields beside ours."""
-    reference_solve(game, grid, [0.0, 0.05], accuracy)  # compile (same shapes)
-    ref_s, ref = _best_of(lambda: reference_solve(game, grid, [0.0, horizon], accuracy), repeats)
+    reference_solve(game, grid, [0.0, 0.05], accuracy, avoid=avoid)  # compile (same shapes)
+    ref_s, ref = _best_of(
+        lambda: reference_solve(game, grid, [0.0, horizon], accuracy, avoid=avoid), repeats
+    )
     return ref[-1], {
         "reference_s": round(ref_s, 3),
         "reference_ns_per_point_step": round(ref_s / steps / grid.size * 1e9, 2),
@@ -139,6 +147,56 @@ def unicycle_rows(shape, extent, horizon, accuracies, repeats, with_reference=Tr
                 max_abs_diff_all=float(np.abs(ours - ref).max()),
                 reference_roundoff_floor=float(np.abs(perturbed - ref)[band & interior].max()),
             )
+        rows.append(row)
+        print(row, flush=True)
+    return rows
+
+
+def reach_avoid_rows(shape, extent, horizon, accuracies, repeats, ref_repeats=1) -> list[dict]:
+    """The relative-unicycle game with the keep-out half-ring against the same game without
+    it, on one grid, in one run: our cost ratio and both solvers' speedups side by side (the
+    reference's reach-avoid through its value postprocessor, benchmarks.hj_reference)."""
+    from hjreach.systems.relative_unicycle import keep_out_ring
+
+    game = hjreach.RelativeUnicycleGame()
+    grid = hjreach.RelativeUnicycleGame.default_grid(shape, extent)
+    avoid = keep_out_ring()
+    rows = []
+    for acc in accuracies:
+        settings = hjreach.SolverSettings.with_accuracy(acc)
+        # interleaved, best of each: the ratio is of the same machine state
+        plain_s, ra_s = math.inf, math.inf
+        for _ in range(repeats):
+            plain_s = min(plain_s, timed_solve(game, grid, horizon, settings, 1)[0])
+            ra_s_now, sol, steps = timed_solve(game, grid, horizon, settings, 1, avoid)
+            ra_s = min(ra_s, ra_s_now)
+        ref_plain, plain_timing = timed_reference(game, grid, horizon, acc, plain_s, steps,
+                                                  ref_repeats)  # fmt: skip
+        ref, timing = timed_reference(game, grid, horizon, acc, ra_s, steps, ref_repeats, avoid)
+        band = np.abs(ref) < 1
+        k = get_scheme(settings.scheme).width
+        interior = np.zeros_like(band)
+        interior[k:-k, k:-k, :] = True
+        ours = sol["value"].values[-1]
+        row = {
+            **_stamp(),
+            "case": "relative_unicycle_reach_avoid",
+            "accuracy": acc,
+            "grid": "x".join(map(str, shape)),
+            "extent_m": extent,
+            "horizon": horizon,
+            "avoid": avoid.spec(game.state_names),
+            "steps": steps,
+            "ours_plain_s": round(plain_s, 3),
+            "ours_s": round(ra_s, 3),
+            "cost_ratio": round(ra_s / plain_s, 3),
+            "reference_plain_s": plain_timing["reference_s"],
+            "plain_speedup": plain_timing["speedup"],
+            **timing,
+            "max_abs_diff": float(np.abs(ours - ref)[band & interior].max()),
+            "max_abs_diff_band_with_edges": float(np.abs(ours - ref)[band].max()),
+            "ring_effect": float(np.abs(ref - ref_plain)[band].max()),
+        }
         rows.append(row)
         print(row, flush=True)
     return rows
@@ -281,10 +339,13 @@ def markdown(rows, peak, peak_text) -> str:
     ref_s, ref_err = (ref["seconds"], ref["oracle_error"]) if ref else (None, None)
     reached = [r for r in acc_rows if r.get("reaches_reference_error")]
     best = min(reached, key=lambda r: r["seconds"]) if reached else None
+    first = uni[0] if uni else {}
+    peak, peak_text = first.get("peak_gflops", peak), first.get("peak_text", peak_text)
     lines = [
         "# hjreach vs hj_reachability 0.7.0",
         "",
-        f"Machine: {report.machine()}; jax {jax.__version__}. Both solvers on the same grid, "
+        f"Machine: {first.get('machine', report.machine())}; jax {jax.__version__} (a section "
+        "measured on another machine names it). Both solvers on the same grid, "
         "scheme, integrator, global Lax-Friedrichs dissipation, CFL 0.75, tube mode; "
         "compilation excluded for both; values compared in the band |V| < 1 away from the "
         "scheme's width of edge nodes (and with them, next column). Over a long "
@@ -325,6 +386,38 @@ def markdown(rows, peak, peak_text) -> str:
                 else "Reference not run (about 31 minutes here); pass --large-reference."
             ),
         ]
+    ra = sorted(
+        (r for r in rows if r["case"] == "relative_unicycle_reach_avoid"),
+        key=lambda r: order.index(r["accuracy"]),
+    )
+    if ra:
+        machines = ", ".join(sorted({r.get("machine", "?") for r in ra}))
+        lines += [
+            "",
+            "## Reach-avoid: the relative-unicycle game with a keep-out half-ring",
+            "",
+            f"Measured on {machines}, plain and reach-avoid in one run on the same grid "
+            f"(ours interleaved, best of each). Avoid set on the relative state: "
+            f"`{ra[0]['avoid']}` (hjreach.systems.relative_unicycle.keep_out_ring). The "
+            "reference holds its value to the sets with its value postprocessor, "
+            "max(min(V, l), -a) after every step, as hjreach does. Ring effect: how far the "
+            "reference's reach-avoid values move from its plain ones in the band.",
+            "",
+            "| accuracy | grid | horizon [s] | steps | ours plain [s] | ours reach-avoid [s] | "
+            "cost ratio | reference plain [s] | reference reach-avoid [s] | plain speedup | "
+            "reach-avoid speedup | max abs diff | same, edge nodes included | ring effect | "
+            "load avg |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        ]
+        for r in ra:
+            lines.append(
+                f"| {r['accuracy']} | {r['grid']} | {r['horizon']:g} | {r['steps']} | "
+                f"{r['ours_plain_s']:.2f} | {r['ours_s']:.2f} | **{r['cost_ratio']:.3f}** | "
+                f"{r['reference_plain_s']:.2f} | {r['reference_s']:.2f} | "
+                f"{r['plain_speedup']:.1f}x | **{r['speedup']:.1f}x** | "
+                f"{r['max_abs_diff']:.1e} | {r['max_abs_diff_band_with_edges']:.1e} | "
+                f"{r['ring_effect']:.2f} | {r.get('load_avg', float('nan')):.1f} |"
+            )
     lag = [r for r in rows if r["case"] == "lagged_unicycle"]
     lag_default = [r for r in rows if r["case"] == "lagged_unicycle_default"]
     if lag or lag_default:
@@ -397,11 +490,33 @@ ARGS = ""
 
 
 def _stamp() -> dict:
+    peak, peak_text = peak_gflops()
     return {
         "command": ARGS,
         "measured_utc": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
         "load_avg": round(os.getloadavg()[0], 2),
+        "machine": f"{report.cpu_class()}, {os.cpu_count()} logical cores",
+        "peak_gflops": peak,
+        "peak_text": peak_text,
     }
+
+
+def backfill_machine(rows: list[dict], md_path) -> list[dict]:
+    """Rows written before rows named their machine: the machine and peak the page they were
+    written with states (its Machine and peak lines), so a later run elsewhere does not relabel
+    them."""
+    import re
+    from pathlib import Path
+
+    text = Path(md_path).read_text() if Path(md_path).exists() else ""
+    found = re.search(r"^Machine: (.+?); jax", text, re.M)
+    peak = re.search(r"Arithmetic peak of this CPU \(fp32\): ([\d.]+) GFLOP/s \((.+?)\);", text)
+    extra = {}
+    if found:
+        extra["machine"] = found.group(1)
+    if peak:
+        extra.update(peak_gflops=float(peak.group(1)), peak_text=peak.group(2))
+    return [{**extra, **r} if "machine" not in r else r for r in rows]
 
 
 def merge(old: list[dict], new: list[dict]) -> list[dict]:
@@ -438,6 +553,10 @@ def main(argv=None):
     p.add_argument("--lagged-shape", default="21,21,16,9,9")
     p.add_argument("--lagged-horizon", type=float, default=2.0)
     p.add_argument("--lagged-default-accuracy", default="high")
+    p.add_argument("--reach-avoid", action="store_true",
+                   help="only the reach-avoid rows: the keep-out half-ring against the "
+                   "plain game, both solvers, at --shape/--extent/--horizon (merged into "
+                   "the table)")  # fmt: skip
     args = p.parse_args(argv)
     import sys
 
@@ -450,11 +569,12 @@ def main(argv=None):
                            args.repeats, args.reference_repeats)  # fmt: skip
         if args.lagged_default_accuracy:
             rows.append(lagged_default_row(args.lagged_default_accuracy))
-        path = report.RESULTS / f"{args.out_name}.json"
-        if path.exists():
-            rows = merge(json.loads(path.read_text()), rows)
-        report.write(args.out_name, rows, markdown(rows, peak, peak_text))
-        print(f"wrote {report.RESULTS / (args.out_name + '.md')}")
+        _write_merged(args.out_name, rows, peak, peak_text)
+        return
+    if args.reach_avoid:
+        rows = reach_avoid_rows(shape, args.extent, args.horizon, args.accuracies.split(","),
+                                args.repeats, args.reference_repeats)  # fmt: skip
+        _write_merged(args.out_name, rows, peak, peak_text)
         return
     uni = unicycle_rows(
         shape,
@@ -474,11 +594,21 @@ def main(argv=None):
         rows.append(large)
     if not args.skip_accuracy:
         rows += accuracy_rows()[0]
-    path = report.RESULTS / f"{args.out_name}.json"
-    if args.update and path.exists():
-        rows = merge(json.loads(path.read_text()), rows)
-    report.write(args.out_name, rows, markdown(rows, peak, peak_text))
-    print(f"wrote {report.RESULTS / (args.out_name + '.md')}")
+    if args.update:
+        _write_merged(args.out_name, rows, peak, peak_text)
+    else:
+        report.write(args.out_name, rows, markdown(rows, peak, peak_text))
+        print(f"wrote {report.RESULTS / (args.out_name + '.md')}")
+
+
+def _write_merged(name, rows, peak, peak_text):
+    """The new rows in place of those they re-measure, the others kept with their machine."""
+    path = report.RESULTS / f"{name}.json"
+    if path.exists():
+        old = backfill_machine(json.loads(path.read_text()), report.RESULTS / f"{name}.md")
+        rows = merge(old, rows)
+    report.write(name, rows, markdown(rows, peak, peak_text))
+    print(f"wrote {report.RESULTS / (name + '.md')}")
 
 
 if __name__ == "__main__":

@@ -97,10 +97,7 @@ def parse(text: str, names) -> Shape:
 def _shape(node, names) -> Shape:
     if isinstance(node, ast.BinOp) and isinstance(node.op, ast.BitOr | ast.BitAnd):
         left, right = _shape(node.left, names), _shape(node.right, names)
-        cls = Union if isinstance(node.op, ast.BitOr) else Intersection
-        # a | b | c is one union of three, not nested pairs
-        parts = [p for s in (left, right) for p in (s.shapes if type(s) is cls else (s,))]
-        return cls(tuple(parts))
+        return left | right if isinstance(node.op, ast.BitOr) else left & right
     if isinstance(node, ast.UnaryOp) and isinstance(node.op, ast.Invert):
         return Complement(_shape(node.operand, names))
     if not (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)):

@@ -48,11 +48,11 @@ class Shape:
         """The shape in the short syntax of `hjreach.shape_spec`, axes named by `names`."""
         raise NotImplementedError
 
-    def __or__(self, other):
-        return Union((self, other))
+    def __or__(self, other):  # a | b | c is one union of three, as the short syntax reads it
+        return Union(_flat(Union, self, other))
 
     def __and__(self, other):
-        return Intersection((self, other))
+        return Intersection(_flat(Intersection, self, other))
 
     def __invert__(self):
         return Complement(self)
@@ -60,6 +60,10 @@ class Shape:
     def grown(self, margin: float):
         """The set of points within `margin` of this one (a negative margin shrinks it)."""
         return Grown(self, margin)
+
+
+def _flat(cls, *shapes) -> tuple:
+    return tuple(p for s in shapes for p in (s.shapes if type(s) is cls else (s,)))
 
 
 def _floats(values) -> tuple[float, ...]:

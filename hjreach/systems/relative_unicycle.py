@@ -16,7 +16,7 @@ from hjreach.dynamics import ControlAffineGame
 from hjreach.grid import Grid
 from hjreach.registry import system
 from hjreach.sets import Box
-from hjreach.shapes import Cylinder
+from hjreach.shapes import Cylinder, HalfPlane
 
 
 @system
@@ -82,3 +82,13 @@ class RelativeUnicycleGame(ControlAffineGame):
             (False, False, True),
             RelativeUnicycleGame.state_names,
         )
+
+
+def keep_out_ring(inner: float = 1.8, outer: float = 2.4):
+    """A reach-avoid worked example on the relative state alone (no world coordinates): the
+    evader may never be between `inner` and `outer` metres straight ahead of the pursuer (the
+    half-ring px >= 0), so the pursuer cannot close in head-on through that band and must come
+    round it or turn in late. `python -m hjreach solve --avoid` takes the same set as
+    "circle(px=0, py=0, r=2.4) & ~circle(px=0, py=0, r=1.8) & halfplane(px=-1, le=0)"."""
+    ring = Cylinder((0.0, 0.0), outer, (0, 1)) & ~Cylinder((0.0, 0.0), inner, (0, 1))
+    return ring & HalfPlane((-1.0,), 0.0, (0,))
