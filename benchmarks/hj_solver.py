@@ -167,9 +167,9 @@ def reach_avoid_rows(shape, extent, horizon, accuracies, repeats, ref_repeats=1)
         # interleaved, best of each: the ratio is of the same machine state
         plain_s, ra_s = math.inf, math.inf
         for _ in range(repeats):
-            plain_s = min(plain_s, timed_solve(game, grid, horizon, settings, 1)[0])
-            ra_s_now, sol, steps = timed_solve(game, grid, horizon, settings, 1, avoid)
-            ra_s = min(ra_s, ra_s_now)
+            plain_now, plain_sol, _ = timed_solve(game, grid, horizon, settings, 1)
+            ra_now, sol, steps = timed_solve(game, grid, horizon, settings, 1, avoid)
+            plain_s, ra_s = min(plain_s, plain_now), min(ra_s, ra_now)
         ref_plain, plain_timing = timed_reference(game, grid, horizon, acc, plain_s, steps,
                                                   ref_repeats)  # fmt: skip
         ref, timing = timed_reference(game, grid, horizon, acc, ra_s, steps, ref_repeats, avoid)
@@ -178,6 +178,9 @@ def reach_avoid_rows(shape, extent, horizon, accuracies, repeats, ref_repeats=1)
         interior = np.zeros_like(band)
         interior[k:-k, k:-k, :] = True
         ours = sol["value"].values[-1]
+        perturbed = reference_solve(game, grid, [0.0, horizon], acc, perturbation=1e-7,
+                                    avoid=avoid)[-1]  # fmt: skip
+        plain_band = np.abs(ref_plain) < 1
         row = {
             **_stamp(),
             "case": "relative_unicycle_reach_avoid",
@@ -195,6 +198,10 @@ def reach_avoid_rows(shape, extent, horizon, accuracies, repeats, ref_repeats=1)
             **timing,
             "max_abs_diff": float(np.abs(ours - ref)[band & interior].max()),
             "max_abs_diff_band_with_edges": float(np.abs(ours - ref)[band].max()),
+            "reference_roundoff_floor": float(np.abs(perturbed - ref)[band & interior].max()),
+            "plain_max_abs_diff": float(
+                np.abs(plain_sol["value"].values[-1] - ref_plain)[plain_band & interior].max()
+            ),
             "ring_effect": float(np.abs(ref - ref_plain)[band].max()),
         }
         rows.append(row)
@@ -400,14 +407,17 @@ def markdown(rows, peak, peak_text) -> str:
             f"(ours interleaved, best of each). Avoid set on the relative state: "
             f"`{ra[0]['avoid']}` (hjreach.systems.relative_unicycle.keep_out_ring). The "
             "reference holds its value to the sets with its value postprocessor, "
-            "max(min(V, l), -a) after every step, as hjreach does. Ring effect: how far the "
+            "max(min(V, l), -a) after every step, as hjreach does. Differences as in the first "
+            "table (the band |V| < 1, edge nodes apart), for the reach-avoid and for the plain "
+            "solve of this run, beside the reference's own disagreement after a 1e-7 "
+            "perturbation of its reach-avoid initial values. Ring effect: how far the "
             "reference's reach-avoid values move from its plain ones in the band.",
             "",
             "| accuracy | grid | horizon [s] | steps | ours plain [s] | ours reach-avoid [s] | "
             "cost ratio | reference plain [s] | reference reach-avoid [s] | plain speedup | "
-            "reach-avoid speedup | max abs diff | same, edge nodes included | ring effect | "
-            "load avg |",
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+            "reach-avoid speedup | max abs diff | same, edge nodes included | plain: max abs "
+            "diff | reference vs itself perturbed by 1e-7 | ring effect | load avg |",
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
         ]
         for r in ra:
             lines.append(
@@ -416,6 +426,7 @@ def markdown(rows, peak, peak_text) -> str:
                 f"{r['reference_plain_s']:.2f} | {r['reference_s']:.2f} | "
                 f"{r['plain_speedup']:.1f}x | **{r['speedup']:.1f}x** | "
                 f"{r['max_abs_diff']:.1e} | {r['max_abs_diff_band_with_edges']:.1e} | "
+                f"{r['plain_max_abs_diff']:.1e} | {r['reference_roundoff_floor']:.1e} | "
                 f"{r['ring_effect']:.2f} | {r.get('load_avg', float('nan')):.1f} |"
             )
     lag = [r for r in rows if r["case"] == "lagged_unicycle"]

@@ -20,7 +20,10 @@ on the grid's broadcast axes inside the compiled loop, at the step's own time-to
 
 The tube mode's min(0, H) says a state that can reach within tau can within any longer tau,
 which holds only for sets that do not move; with a moving set the solve takes mode "set",
-where the projection alone makes the value a tube.
+where the projection alone makes the value a tube. In the tube mode with a static target the
+hold below the target is implied: the value never rises above its first slice max(l, -a), so
+max(min(V, l), -a) = max(V, -a) and only the avoid floor is read each step (on the
+first-order scheme, whose step is a few reads per point, the second array cost 10 % more).
 """
 
 from __future__ import annotations
@@ -40,19 +43,26 @@ class Constraints:
 
     target: Shape
     avoid: Shape | None = None
+    tube: bool = False  # the solve's mode is "tube"
 
     @property
     def moving(self) -> bool:
         return self.target.moving or (self.avoid is not None and self.avoid.moving)
 
     @property
+    def holds_target(self) -> bool:
+        """Whether each step holds the value below the target (implied in a static tube)."""
+        return self.target.moving or not self.tube
+
+    @property
     def kind(self) -> tuple:
         """What the compiled step depends on: the moving sets themselves (evaluated inside
-        it), and only whether there is a static avoid set (its values are an argument)."""
+        it), and only whether there are static ones (their values are arguments)."""
         avoid = self.avoid
         return (
             self.target if self.target.moving else None,
             avoid if avoid is not None and avoid.moving else None,
+            self.holds_target,
             avoid is not None,
         )
 
@@ -73,7 +83,7 @@ class Constraints:
         """The static sets' distances in storage order: the compiled step's extra arguments
         (the target's, then the avoid set's negated, each only if it does not move)."""
         out = []
-        if not self.target.moving:
+        if self.holds_target and not self.target.moving:
             out.append(target_values(self.target, grid))
         if self.avoid is not None and not self.avoid.moving:
             out.append(-avoid_values(self.avoid, grid))
@@ -83,15 +93,16 @@ class Constraints:
 def make_project(kind: tuple, cols):
     """project(values, tau, *static) -> values held to the sets; `cols` are the stored grid's
     broadcast coordinates, one per game dimension. `kind` is Constraints.kind."""
-    moving_target, moving_avoid, has_avoid = kind
+    moving_target, moving_avoid, holds_target, has_avoid = kind
 
     def project(values, tau, *static):
         static = list(static)
-        if moving_target is None:
-            target = static.pop(0)
-        else:
-            target = moving_target._sdf(cols, tau, jnp)
-        values = jnp.minimum(values, target)
+        if holds_target:
+            if moving_target is None:
+                target = static.pop(0)
+            else:
+                target = moving_target._sdf(cols, tau, jnp)
+            values = jnp.minimum(values, target)
         if has_avoid:
             if moving_avoid is None:
                 floor = static.pop(0)

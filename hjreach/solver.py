@@ -177,8 +177,8 @@ def compiled_advance(
         order = storage_order(grid)
         axes = stored.broadcast_axes()
         project = make_project(constraints, [axes[order.index(i)] for i in range(grid.ndim)])
-        moving_target, moving_avoid, has_avoid = constraints
-        n_static = (moving_target is None) + (has_avoid and moving_avoid is None)
+        moving_target, moving_avoid, holds_target, has_avoid = constraints
+        n_static = (holds_target and moving_target is None) + (has_avoid and moving_avoid is None)
         aux = (spec,) * n_static
     rate = make_rate(game, grid, settings)
     advance = make_advance(rate, settings.integrator, settings.cfl, project)
@@ -214,7 +214,7 @@ def solve(
     order = storage_order(grid)
     constraints, aux = None, ()
     if avoid is not None or getattr(target, "moving", False):
-        constraints = Constraints(target, avoid)
+        constraints = Constraints(target, avoid, tube=settings.mode == "tube")
         if constraints.moving and settings.mode == "tube":
             raise ValueError(
                 "a moving target or avoid set needs mode 'set': the tube mode's min(0, H) "
