@@ -14,9 +14,10 @@ held at or below the target and at or above the negated avoid distance,
 
     V <- max( min(V, l(., tau_n)), -a(., tau_n) ),
 
-and the first slice is max(l, -a). Static sets are evaluated once on the grid and read each
-step (two elementwise operations fused into the step's last pass); a moving set is evaluated
-on the grid's broadcast axes inside the compiled loop, at the step's own time-to-go.
+and the first slice is max(l, -a). Static sets are evaluated once, on the dims they read
+alone, and read each step as broadcasts (two elementwise operations fused into the step's
+last pass); a moving set is evaluated on the grid's broadcast axes inside the compiled loop,
+at the step's own time-to-go.
 
 The tube mode's min(0, H) says a state that can reach within tau can within any longer tau,
 which holds only for sets that do not move; with a moving set the solve takes mode "set",
@@ -57,14 +58,25 @@ class Constraints:
     @property
     def kind(self) -> tuple:
         """What the compiled step depends on: the moving sets themselves (evaluated inside
-        it), and only whether there are static ones (their values are arguments)."""
+        it), whether there are static ones (their values are arguments) and the dims each
+        static one reads (its argument's extent: 1 along the others)."""
         avoid = self.avoid
         return (
             self.target if self.target.moving else None,
             avoid if avoid is not None and avoid.moving else None,
             self.holds_target,
             avoid is not None,
+            tuple(shape.reads for shape, _ in self._static()),
         )
+
+    def _static(self) -> list[tuple[Shape, int]]:
+        """The static sets the step reads, each with the sign its argument takes."""
+        out = []
+        if self.holds_target and not self.target.moving:
+            out.append((self.target, 1))
+        if self.avoid is not None and not self.avoid.moving:
+            out.append((self.avoid, -1))
+        return out
 
     def initial(self, grid: Grid) -> np.ndarray:
         """The first slice, max(l, -a), checked to hold some state that is already done."""
@@ -80,20 +92,34 @@ class Constraints:
         return values
 
     def static_arrays(self, grid: Grid, order: tuple[int, ...]) -> tuple:
-        """The static sets' distances in storage order: the compiled step's extra arguments
-        (the target's, then the avoid set's negated, each only if it does not move)."""
+        """The static sets' distances in storage order, the compiled step's extra arguments
+        (the target's, then the avoid set's negated, each only if it does not move), each
+        on the dims it reads alone: a set in (px, py) of a 51 x 51 x 36 game is 51 x 51 x 1,
+        which the step reads as a broadcast (the first-order scheme's step is a few reads
+        per point, so a full second array cost it 10-30 %)."""
+        stored = grid.permuted(order)
+        axes = [
+            np.asarray(ax, np.float64).reshape([-1 if j == i else 1 for j in range(grid.ndim)])
+            for i, ax in enumerate(stored.axes)
+        ]
+        cols = [axes[order.index(i)] for i in range(grid.ndim)]
         out = []
-        if self.holds_target and not self.target.moving:
-            out.append(target_values(self.target, grid))
-        if self.avoid is not None and not self.avoid.moving:
-            out.append(-avoid_values(self.avoid, grid))
-        return tuple(jnp.asarray(np.transpose(a, order)) for a in out)
+        for shape, sign in self._static():
+            values = sign * np.asarray(shape._sdf(cols, 0.0, np), np.float32)
+            extent = static_shape(shape.reads, stored.shape, order)
+            out.append(jnp.asarray(np.broadcast_to(values, extent)))
+        return tuple(out)
+
+
+def static_shape(reads, stored_shape, order) -> tuple[int, ...]:
+    """A static set's argument shape in storage order: full along the dims it reads."""
+    return tuple(n if order[j] in reads else 1 for j, n in enumerate(stored_shape))
 
 
 def make_project(kind: tuple, cols):
     """project(values, tau, *static) -> values held to the sets; `cols` are the stored grid's
     broadcast coordinates, one per game dimension. `kind` is Constraints.kind."""
-    moving_target, moving_avoid, holds_target, has_avoid = kind
+    moving_target, moving_avoid, holds_target, has_avoid, _ = kind
 
     def project(values, tau, *static):
         static = list(static)

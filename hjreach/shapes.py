@@ -32,6 +32,12 @@ class Shape:
     def moving(self) -> bool:
         return False
 
+    @property
+    def reads(self) -> tuple[int, ...]:
+        """The state dims its distance depends on (a static set's values are stored on
+        these alone and broadcast over the rest)."""
+        return self.dims
+
     def signed_distance(self, states, time_to_go: float = 0.0):
         """Signed distance at states (..., n): negative inside, zero on the boundary."""
         states = np.asarray(states)
@@ -299,7 +305,7 @@ class Union(Shape):
 
     @property
     def dims(self):
-        return tuple(sorted({d for s in self.shapes for d in s.dims}))
+        return tuple(sorted({d for s in self.shapes for d in s.reads}))
 
     @property
     def moving(self) -> bool:
@@ -329,7 +335,7 @@ class Intersection(Shape):
 
     @property
     def dims(self):
-        return tuple(sorted({d for s in self.shapes for d in s.dims}))
+        return tuple(sorted({d for s in self.shapes for d in s.reads}))
 
     @property
     def moving(self) -> bool:
@@ -360,7 +366,7 @@ class Complement(Shape):
 
     @property
     def dims(self):
-        return self.shape.dims
+        return self.shape.reads
 
     @property
     def moving(self) -> bool:
@@ -397,7 +403,7 @@ class Grown(Shape):
 
     @property
     def dims(self):
-        return self.shape.dims
+        return self.shape.reads
 
     @property
     def moving(self) -> bool:
@@ -452,6 +458,10 @@ class Moving(Shape):
     @property
     def moving(self) -> bool:
         return True
+
+    @property
+    def reads(self) -> tuple[int, ...]:
+        return tuple(sorted(set(self.dims) | set(self.shape.reads)))
 
     def offset(self, tau, xp=np):
         """The translation at time-to-go tau, one entry per dim."""
@@ -522,7 +532,7 @@ def _tuples(v):
 
 
 def check_dims(shape: Shape, ndim: int, what: str = "shape") -> None:
-    for d in shape.dims:
+    for d in shape.reads:
         if not 0 <= d < ndim:
             raise ValueError(f"{what} dim {d} is not a dimension of the {ndim}-d grid")
 

@@ -27,7 +27,7 @@ from hjreach._version import __version__
 from hjreach.dissipation import get_dissipation, lax_friedrichs
 from hjreach.dynamics import ControlAffineGame
 from hjreach.grid import Grid
-from hjreach.reach_avoid import Constraints, make_project
+from hjreach.reach_avoid import Constraints, make_project, static_shape
 from hjreach.schemes import SCHEMES, Differences, get_scheme
 from hjreach.shapes import shape_from_config, target_values
 from hjreach.time_integration import make_advance
@@ -177,9 +177,10 @@ def compiled_advance(
         order = storage_order(grid)
         axes = stored.broadcast_axes()
         project = make_project(constraints, [axes[order.index(i)] for i in range(grid.ndim)])
-        moving_target, moving_avoid, holds_target, has_avoid = constraints
-        n_static = (holds_target and moving_target is None) + (has_avoid and moving_avoid is None)
-        aux = (spec,) * n_static
+        aux = tuple(
+            jax.ShapeDtypeStruct(static_shape(reads, stored.shape, order), jnp.float32)
+            for reads in constraints[4]
+        )
     rate = make_rate(game, grid, settings)
     advance = make_advance(rate, settings.integrator, settings.cfl, project)
     scalar = jax.ShapeDtypeStruct((), jnp.float32)

@@ -260,3 +260,27 @@ def test_the_sets_are_in_the_cache_key_and_plain_keys_are_unchanged(tmp_path):
     ds = store.load(key1, tmp_path)
     target, avoid = hjreach.solver.sets_of(ds)
     assert (target, avoid) == (game.default_target(), STATIC)
+
+
+def test_static_sets_are_stored_on_the_dims_they_read():
+    """A set in (px, py) of a 3-D game is one plane broadcast over the headings: equal to the
+    full grid's distances (so the projection, and the solve, are the same)."""
+    game = hjreach.RelativeUnicycleGame()
+    grid = hjreach.RelativeUnicycleGame.default_grid((21, 19, 12), 6.0)
+    order = hjreach.solver.storage_order(grid)
+    avoid = RING
+    constraints = hjreach.reach_avoid.Constraints(game.default_target(), avoid, tube=False)
+    target_arr, floor = constraints.static_arrays(grid, order)
+    stored = grid.permuted(order).shape
+    assert floor.shape == tuple(1 if order[j] == 2 else n for j, n in enumerate(stored))
+    full = -np.transpose(hjreach.shapes.avoid_values(avoid, grid), order)
+    assert np.array_equal(np.broadcast_to(np.asarray(floor), stored), full)
+    assert np.array_equal(
+        np.broadcast_to(np.asarray(target_arr), stored),
+        np.transpose(hjreach.shapes.target_values(game.default_target(), grid), order),
+    )
+    # a moving set reads its shape's dims and its path's: both are checked against the grid
+    moving = Moving(Cylinder((0.0, 0.0), 0.5, (0, 1)), (0.0, 1.0), ((0.0,), (1.0,)), (2,))
+    assert moving.reads == (0, 1, 2) and (moving | avoid).reads == (0, 1, 2)
+    with pytest.raises(ValueError, match="dim 2"):
+        hjreach.shapes.check_dims(moving, 2)
