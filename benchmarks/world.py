@@ -44,9 +44,10 @@ def measure(
     seconds: float,
     repeats: int,
     pursuer: str = "random",
+    obstacles=None,
     **params,
 ) -> dict:
-    cfg = WorldConfig(num_envs=envs, future_steps=future, stagger_start=True)
+    cfg = WorldConfig(num_envs=envs, future_steps=future, stagger_start=True, obstacles=obstacles)
     env = PursuitEvasionEnv(cfg, evader, sensing=SensingConfig() if sensing else None, **params)
     obs = env.reset()
     if pursuer == "random":
@@ -92,12 +93,56 @@ def measure(
         "steps_per_s": round(best),
         "steps_per_s_median": round(statistics.median(rates)),
         "us_per_batched_step": round(envs / best * 1e6, 1),
+        "obstacles": _obstacle_label(cfg.obstacles),
         "torch_threads": torch.get_num_threads(),
         "load_average": round(os.getloadavg()[0], 2),
     }
 
 
 PURSUER_LABEL = {"random": "random commands"}
+#: the obstacle rows: (label, WorldConfig.obstacles), each against the open world with sensing
+OBSTACLE_ROWS = (
+    ("open field", None),
+    ("random 4 circles + 4 boxes, occlusion", {"layout": "random"}),
+    ("random 4 circles + 4 boxes, no occlusion", {"layout": "random", "occlusion": False}),
+    ("random 4 circles + 4 boxes, density 0.2", {"layout": "random", "density": 0.2}),
+    ("pillars (16 circles), occlusion", {"layout": "pillars"}),
+    ("room (6 boxes), occlusion", {"layout": "room"}),
+)
+
+
+def _obstacle_label(cfg) -> str:
+    if cfg is None:
+        return "none"
+    if cfg.layout != "random":
+        return cfg.layout
+    sight = "occlusion" if cfg.occlusion else "no occlusion"
+    return f"random {cfg.circles}+{cfg.boxes}, density {cfg.density:g}, {sight}"
+
+
+def obstacle_markdown(rows: list[dict], args) -> str:
+    lines = [
+        f"# World speed among obstacles (`{args.command}`)",
+        "",
+        f"Machine: {machine()}; torch {torch.__version__}; load average at the start "
+        f"{args.load[0]:.2f}. {args.envs} environments, the random evader, FOV sensing and the "
+        f"Kalman filter, no privileged future; best of {args.repeats} bursts of about "
+        f"{args.seconds:g} s, all rows in one run. Obstacles block both agents' motion (each "
+        "step's chord is cut where it first enters one) and, with occlusion, the camera's line "
+        "of sight (learning.world.obstacles).",
+        "",
+        "| obstacles | steps/s (best) | steps/s (median) | us per batched step | vs open field |",
+        "|---|---|---|---|---|",
+    ]
+    open_rate = rows[0]["steps_per_s"]
+    for r in rows:
+        lines.append(
+            f"| {r['obstacles']} | {r['steps_per_s']:.3g} | {r['steps_per_s_median']:.3g} | "
+            f"{r['us_per_batched_step']:g} | {r['steps_per_s'] / open_rate:.2f} |"
+        )
+    lines += ["", "Target (issue 27): with 8 obstacles and occlusion at least 1/3 of the open "
+              "field's rate with sensing.", ""]  # fmt: skip
+    return "\n".join(lines)
 
 
 def markdown(rows: list[dict], args) -> str:
@@ -147,6 +192,11 @@ def main(argv=None) -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--no-game", action="store_true", help="skip the game evader rows")
     ap.add_argument(
+        "--obstacles",
+        action="store_true",
+        help="only the obstacle rows against the open field (world_obstacles.md)",
+    )
+    ap.add_argument(
         "--threads",
         type=int,
         default=1,
@@ -159,6 +209,16 @@ def main(argv=None) -> int:
     )
     torch.set_num_threads(args.threads)
     args.load = os.getloadavg()
+    if args.obstacles:
+        rows = []
+        for label, obstacles in OBSTACLE_ROWS:
+            row = measure("random", True, 0, args.envs, args.seconds, args.repeats,
+                          obstacles=obstacles)  # fmt: skip
+            rows.append(row)
+            ratio = row["steps_per_s"] / rows[0]["steps_per_s"]
+            print(f"{label}: {row['steps_per_s']:.3g} steps/s ({ratio:.2f} of the open field)")
+        write("world_obstacles", rows, obstacle_markdown(rows, args))
+        return 0
     plan = [
         ("random", False, 0),
         ("random", True, 0),

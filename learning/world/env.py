@@ -34,6 +34,7 @@ from core.unicycle import (
     wrap_angle_,
 )
 from evaders.base import Evader, EvaderObs, SamplePool, WorldSpec, as_indices
+from learning.world.obstacles import STOP_SHORT, ObstacleConfig, Obstacles, obstruct_kernel
 from learning.world.sensing import Detector, KalmanFilter, SensingConfig
 
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
@@ -69,6 +70,9 @@ class WorldConfig:
     lag_substeps: int = 4  # arcs per step while the lagged velocity moves (lag_tau > 0)
     auto_reset: bool = True  # False: evaluation, each env stops once done
     stagger_start: bool = False  # spread the first episode's clocks so resets are not in lockstep
+    # static obstacles that block motion and (occlusion) sight: a layout name, a dict of
+    # ObstacleConfig fields or an ObstacleConfig (learning.world.obstacles); None: open field
+    obstacles: ObstacleConfig | None = None
     seed: int = 0
     device: str = "cpu"
     dtype: str = "float32"
@@ -98,6 +102,7 @@ class WorldConfig:
         check_int(c, "future_stride", self.future_stride, 1, 10_000)
         check_number(c, "lag_tau", self.lag_tau, 0.0, math.inf)
         check_int(c, "lag_substeps", self.lag_substeps, 1, 1000)
+        object.__setattr__(self, "obstacles", ObstacleConfig.of(self.obstacles, f"{c}.obstacles"))
         check_choice(c, "dtype", self.dtype, tuple(DTYPES))
         check_int(c, "seed", self.seed, 0)
         try:
@@ -188,7 +193,8 @@ class PursuitEvasionEnv:
         self.device = torch.device(cfg.device)
         self.dtype = DTYPES[cfg.dtype]
         kw = dict(device=self.device, dtype=self.dtype)
-        spawn_seed, evader_seed, sensing_seed = child_seeds(cfg.seed, 3)
+        # a fourth stream for the layouts leaves the first three as they were without it
+        spawn_seed, evader_seed, sensing_seed, obstacle_seed = child_seeds(cfg.seed, 4)
         self.generator = torch.Generator(device=self.device).manual_seed(spawn_seed)
 
         self.evader = (
@@ -247,7 +253,22 @@ class PursuitEvasionEnv:
         # called with the ids of finished environments just before an automatic reset
         # replaces their state (the Gymnasium adapter reads their final observation there)
         self.before_reset = None
-        self._spawns = SamplePool(lambda k: (self.sample_initial(k).T,), max(64, n // 8))
+        self.obstacles = None
+        if cfg.obstacles is not None:
+            g = torch.Generator(device=self.device).manual_seed(obstacle_seed)
+            self.obstacles = Obstacles(cfg.obstacles, n, generator=g, **kw)
+            self._xy0 = torch.zeros(2, 2, n, **kw)  # the poses' (x, y) before a step's motion
+            self.collided = torch.zeros(2, n, dtype=torch.bool, device=self.device)
+            self.collisions = torch.zeros(2, n, dtype=torch.long, device=self.device)
+            self._sight = sensing is not None and cfg.obstacles.occlusion
+            self._blocked = torch.zeros(n, dtype=torch.bool, device=self.device)
+            # the fused step on the CPU (numpy views of the buffers, never reallocated)
+            self._fused = None
+            if obstruct_kernel is not None and self.device.type == "cpu":
+                ob = self.obstacles
+                bufs = (self.pose, self._xy0, ob.circles, ob.boxes, self.collided)
+                self._fused = (*(b.numpy() for b in bufs), self._sight, self._blocked.numpy())
+        self._spawns = SamplePool(self._draw_spawns, max(64, n // 8))
         self._views()
 
     def _views(self) -> None:
@@ -314,6 +335,17 @@ class PursuitEvasionEnv:
         )
 
     # ------------------------------------------------------------------ reset
+    def _draw_spawns(self, k: int) -> tuple[Tensor, ...]:
+        """k spawns (3, k), with a random layout clear of each where there is one (drawn
+        together, many at a time: a layout costs a few dozen kernels to place)."""
+        obstacles = self.obstacles
+        if obstacles is None:
+            return (self.sample_initial(k).T,)
+        if not obstacles.random:
+            return (obstacles.resample_spawns(lambda m: self.sample_initial(m).T, k),)
+        rel0 = self.sample_initial(k).T
+        return (rel0, *obstacles.sample(rel0[:2]))
+
     def sample_initial(self, k: int) -> Tensor:
         """k SPEC spawns as evader states in the pursuer's frame (k, 3), facing away."""
         return spawn(self.config, k, self.generator).to(self.dtype)
@@ -342,16 +374,29 @@ class PursuitEvasionEnv:
 
     def _reset_ids(self, idx: Tensor, initial: Tensor | None = None) -> None:
         k = idx.numel()
+        layout = None
         if initial is None:
-            (rel0,) = self._spawns.draw(k)
+            rel0, *layout = self._spawns.draw(k)
         else:
             rel0 = torch.as_tensor(initial, device=self.device, dtype=self.dtype).reshape(k, 3).T
+            if self.obstacles is not None and not self.obstacles.random:
+                inside = self.obstacles.clearance(rel0[0], rel0[1], envs=slice(0, 1)) <= 0
+                if bool(inside.any()):
+                    raise ValueError(
+                        f"{int(inside.sum())} of {k} initial states put the evader inside an "
+                        f"obstacle of the {self.obstacles.config.layout!r} layout"
+                    )
+            if self.obstacles is not None and self.obstacles.random:
+                layout = self.obstacles.sample(rel0[:2])
         # the pursuer restarts at the origin facing +x, so the evader's global state is rel0
         self.pose[:, 0, idx] = 0.0
         self.pose[:, 1, idx] = rel0
         self.step_count[idx] = 0
         if self.config.lag_tau > 0:
             self._vel[:, idx] = 0.0
+        if self.obstacles is not None:
+            self.obstacles.reset(idx, layout)
+            self.collisions[:, idx] = 0
         self.evader.reset(idx)
         if self.sensing is not None:
             self.kf.reset(idx, rel0.T)
@@ -381,12 +426,16 @@ class PursuitEvasionEnv:
         self._ue.copy_(self.evader.act(self.evader_obs()).T)
         torch.clamp(u, self._lo, self._hi, out=u)
         live = None if cfg.auto_reset else ~self.done  # finished episodes stand still
+        if self.obstacles is not None:
+            self._xy0.copy_(self.pose[:2])
         if self._lag is not None:
             self._lagged_motion(live)
         else:
             if live is not None:
                 u.mul_(live)
             self._integrate(cfg.dt)
+        if self.obstacles is not None:
+            self._obstruct()
 
         dx, dy, d2 = self._dx, self._dy, self.distance2
         torch.sub(self._xe, self._xp, out=dx)
@@ -452,6 +501,26 @@ class PursuitEvasionEnv:
         self._y.addcmul_(chord, torch.sin(mid, out=trig))
         wrap_angle_(self._th.add_(h, alpha=2.0))
 
+    def _obstruct(self) -> None:
+        """Cut each agent's motion of this step where its chord first enters an obstacle,
+        STOP_SHORT before it (the heading turns as commanded), and count the collision."""
+        if self._fused is not None:
+            obstruct_kernel(*self._fused)
+            self.collisions.add_(self.collided)
+            return
+        x0, y0 = self._xy0
+        x, y = self.pose[0], self.pose[1]
+        t = self.obstacles.first_hit(x0, y0, x, y)
+        torch.lt(t, 1.0, out=self.collided)
+        if not bool(self.collided.any()):
+            return
+        dx, dy = x - x0, y - y0
+        length = torch.hypot(dx, dy).clamp(min=1e-12)
+        keep = (t - STOP_SHORT / length).clamp(min=0)
+        self.pose[0] = torch.where(self.collided, x0 + keep * dx, x)
+        self.pose[1] = torch.where(self.collided, y0 + keep * dy, y)
+        self.collisions.add_(self.collided)
+
     def _relative(self, recompute_offsets: bool) -> None:
         """The evader in the pursuer's frame, into _rel_t (and the offsets and trig reused by
         the privileged future)."""
@@ -469,7 +538,15 @@ class PursuitEvasionEnv:
         # the filter is driven by the velocities actually applied (vy = 0 for a unicycle)
         self._kf_u[0].copy_(self._v[0])
         self._kf_u[2].copy_(self._w[0])
-        y, seen = self.detector(self._rel_t)
+        blocked = None
+        if self.obstacles is not None and self._sight:
+            if self._fused is None:
+                torch.lt(
+                    self.obstacles.first_hit(self._xp, self._yp, self._xe, self._ye), 1.0,
+                    out=self._blocked,
+                )  # fmt: skip
+            blocked = self._blocked  # the fused step computed it with the cut
+        y, seen = self.detector(self._rel_t, blocked)
         self.kf.step(self._kf_u, y, seen)
 
     def _observe_extras(self) -> None:

@@ -130,9 +130,12 @@ class Detector:
             seen &= rel_t[0] * rel_t[0] + rel_t[1] * rel_t[1] <= self.config.max_range**2
         return seen
 
-    def __call__(self, rel_t: Tensor) -> tuple[Tensor, Tensor]:
-        """(measurement (3, N), detected (N,)) for true relative states (3, N)."""
+    def __call__(self, rel_t: Tensor, blocked: Tensor | None = None) -> tuple[Tensor, Tensor]:
+        """(measurement (3, N), detected (N,)) for true relative states (3, N); `blocked`
+        (N,) marks lines of sight an obstacle cuts (learning.world.obstacles)."""
         seen = self.in_view(rel_t)
+        if blocked is not None:
+            seen &= ~blocked
         if self.config.dropout > 0:
             keep = torch.rand(seen.shape, device=seen.device, generator=self.generator)
             seen &= keep >= self.config.dropout

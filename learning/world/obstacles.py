@@ -1,0 +1,325 @@
+"""Static obstacles in the batched world: circles and axis-aligned boxes, a layout per episode.
+
+Each environment holds its own layout in the episode's frame (the pursuer's initial frame:
+the pursuer starts at the origin facing +x), as (field, slot, env) tensors like the world's
+poses: circles (3, Kc, N) = [cx, cy, r] and boxes (4, Kb, N) = [cx, cy, hx, hy]. A slot left
+empty (a random layout that found no room for it) is parked far outside the arena, where no
+test can meet it, so every kernel reads every slot without a mask.
+
+One geometric query serves motion and sight: `first_hit(p0, p1)`, the fraction of the segment
+p0 -> p1 travelled before it first enters an obstacle (1 where it stays clear). A step's motion
+is cut there (the agent stops just short of the obstacle it drove into, and the collision is
+counted), and the camera sees the evader only where the segment between the two is clear.
+
+Layouts (ObstacleConfig.layout):
+- "random": `circles` + `boxes` obstacles, centres uniform in the arena [-extent, extent]^2,
+  sized so that they cover about `density` of it, each `min_gap` clear of the others and of
+  both spawn points (a slot with no room after 16 tries stays empty);
+- "pillars": 16 pillars of radius 0.5 m on a 3 m lattice (+-1.5, +-4.5 m);
+- "corridor": two walls 4 m apart along x;
+- "room": a 12 x 12 m room with two interior walls.
+On the named layouts the evader's spawns are redrawn until they are `min_gap` clear.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from core.checks import ConfigError, check_choice, check_int, check_number
+
+LAYOUTS = ("random", "pillars", "corridor", "room")
+#: where an empty slot is parked: far outside any arena, so no segment or point meets it
+PARKED = 1e6
+#: how far short of an obstacle a blocked motion stops [m]
+STOP_SHORT = 1e-3
+_TRIES = 16
+
+
+@dataclass(frozen=True)
+class ObstacleConfig:
+    layout: str = "random"
+    circles: int = 4  # random layout: circle slots
+    boxes: int = 4  # random layout: box slots
+    density: float = 0.05  # random layout: about this fraction of the arena is covered
+    extent: float = 8.0  # [m] random layout: the arena is [-extent, extent]^2
+    min_gap: float = 0.5  # [m] between obstacles, and between an obstacle and a spawn point
+    occlusion: bool = True  # the camera needs a clear line of sight
+
+    def __post_init__(self) -> None:
+        c = "ObstacleConfig"
+        check_choice(c, "layout", self.layout, LAYOUTS)
+        check_int(c, "circles", self.circles, 0, 256)
+        check_int(c, "boxes", self.boxes, 0, 256)
+        if self.layout == "random" and self.circles + self.boxes == 0:
+            raise ConfigError(f"{c}: a random layout needs circles + boxes >= 1")
+        check_number(c, "density", self.density, 0.0, 0.5, lo_open=True)
+        check_number(c, "extent", self.extent, 0.0, 1e4, lo_open=True)
+        check_number(c, "min_gap", self.min_gap, 0.0, 100.0)
+        if not isinstance(self.occlusion, bool):
+            raise ConfigError(f"{c}.occlusion = {self.occlusion!r} must be true or false")
+
+    @classmethod
+    def of(cls, value, owner: str = "WorldConfig.obstacles") -> ObstacleConfig | None:
+        """None, an ObstacleConfig, a dict of its fields or a layout's name."""
+        if value is None or isinstance(value, cls):
+            return value
+        if isinstance(value, str):
+            return cls(layout=value)
+        if isinstance(value, dict):
+            unknown = sorted(set(value) - set(cls.__dataclass_fields__))
+            if unknown:
+                raise ConfigError(f"{owner}: unknown fields {', '.join(unknown)}")
+            return cls(**value)
+        raise ConfigError(
+            f"{owner} = {value!r} must be a layout name ({', '.join(LAYOUTS)}), a dict of "
+            "ObstacleConfig fields or null"
+        )
+
+
+def _named(layout: str) -> tuple[list, list]:
+    """(circles [cx, cy, r], boxes [cx, cy, hx, hy]) of a named layout."""
+    if layout == "pillars":
+        at = (-4.5, -1.5, 1.5, 4.5)
+        return [[x, y, 0.5] for x in at for y in at], []
+    if layout == "corridor":
+        return [], [[0.0, 2.2, 12.0, 0.2], [0.0, -2.2, 12.0, 0.2]]
+    if layout == "room":
+        walls = [[0.0, 6.2, 6.4, 0.2], [0.0, -6.2, 6.4, 0.2], [6.2, 0.0, 0.2, 6.4],
+                 [-6.2, 0.0, 0.2, 6.4]]  # fmt: skip
+        inner = [[3.0, -1.0, 0.3, 1.5], [-2.5, 2.5, 1.5, 0.3]]
+        return [], walls + inner
+    raise ValueError(layout)
+
+
+class Obstacles:
+    """The layouts of N environments and the queries on them."""
+
+    def __init__(self, config: ObstacleConfig, num_envs: int, *, device, dtype, generator):
+        self.config = config
+        self.generator = generator
+        kw = dict(device=device, dtype=dtype)
+        self._kw = kw
+        if config.layout == "random":
+            kc, kb = config.circles, config.boxes
+            self._fixed = None
+        else:
+            circles, boxes = _named(config.layout)
+            kc, kb = len(circles), len(boxes)
+            self._fixed = (
+                torch.tensor(circles, **kw).T.reshape(3, kc, 1) if kc else None,
+                torch.tensor(boxes, **kw).T.reshape(4, kb, 1) if kb else None,
+            )
+        self.circles = torch.full((3, kc, num_envs), PARKED, **kw)
+        self.circles[2] = 0.0
+        self.boxes = torch.full((4, kb, num_envs), PARKED, **kw)
+        self.boxes[2:] = 0.0
+        if self._fixed is not None:
+            self.reset(torch.arange(num_envs, device=device))
+
+    # ------------------------------------------------------------------ layouts
+    @property
+    def random(self) -> bool:
+        return self._fixed is None
+
+    def reset(self, idx: Tensor, layout: tuple[Tensor, Tensor] | None = None) -> None:
+        """Put layouts (circles (3, Kc, k), boxes (4, Kb, k)) in the environments idx: the
+        fixed one of a named layout, or random ones drawn by `sample`."""
+        if self._fixed is not None:
+            fc, fb = self._fixed
+            if fc is not None:
+                self.circles[:, :, idx] = fc
+            if fb is not None:
+                self.boxes[:, :, idx] = fb
+            return
+        self.circles[:, :, idx], self.boxes[:, :, idx] = layout
+
+    def sample(self, evader_xy: Tensor) -> tuple[Tensor, Tensor]:
+        """k random layouts (circles (3, Kc, k), boxes (4, Kb, k)), each clear of the pursuer
+        at the origin and of its evader at evader_xy (2, k)."""
+        cfg, k = self.config, evader_xy.shape[1]
+        kw, g = self._kw, self.generator
+        extent, gap = cfg.extent, cfg.min_gap
+        area = cfg.density * (2 * extent) ** 2 / (cfg.circles + cfg.boxes)
+        # placed so far: bounding circles (x, y, rho), the spawn points as radius-0 discs
+        zeros = torch.zeros(1, k, **kw)
+        px = [zeros, evader_xy[:1]]
+        py = [zeros, evader_xy[1:]]
+        pr = [zeros, zeros]
+        circles = torch.full((3, self.circles.shape[1], k), PARKED, **kw)
+        circles[2] = 0.0
+        boxes = torch.full((4, self.boxes.shape[1], k), PARKED, **kw)
+        boxes[2:] = 0.0
+        slots = [("circle", j) for j in range(cfg.circles)] + [("box", j) for j in range(cfg.boxes)]
+        for kind, j in slots:
+            u = torch.rand(5, _TRIES, k, generator=g, device=kw["device"], dtype=kw["dtype"])
+            cx, cy = (2 * u[0] - 1) * extent, (2 * u[1] - 1) * extent
+            scale = 0.75 + 0.5 * u[2]
+            if kind == "circle":
+                r = math.sqrt(area / math.pi) * scale
+                rho = r
+            else:
+                ratio = 0.5 + 1.5 * u[3]  # side ratio hx / hy in [0.5, 2]
+                hx = 0.5 * torch.sqrt(area * ratio) * scale
+                hy = 0.5 * torch.sqrt(area / ratio) * scale
+                rho = torch.hypot(hx, hy)
+            placed_x, placed_y, placed_r = torch.cat(px), torch.cat(py), torch.cat(pr)
+            dist = torch.hypot(cx[:, None] - placed_x, cy[:, None] - placed_y)  # (try, placed, k)
+            room = (dist >= rho[:, None] + placed_r + gap).all(1)  # (try, k)
+            found = room.any(0)
+            first = room.to(torch.int8).argmax(0)[None]  # the first try with room
+
+            def pick(t, first=first):
+                return t.gather(0, first)[0]
+
+            x, y = torch.where(found, pick(cx), PARKED), torch.where(found, pick(cy), PARKED)
+            rho_k = torch.where(found, pick(rho), 0.0)
+            if kind == "circle":
+                circles[0, j], circles[1, j], circles[2, j] = x, y, rho_k
+            else:
+                boxes[0, j], boxes[1, j] = x, y
+                boxes[2, j] = torch.where(found, pick(hx), 0.0)
+                boxes[3, j] = torch.where(found, pick(hy), 0.0)
+            px.append(x[None])
+            py.append(y[None])
+            pr.append(rho_k[None])
+        return circles, boxes
+
+    def resample_spawns(self, draw, k: int, rounds: int = 64) -> Tensor:
+        """k spawns (3, k) from draw(k) whose evader is min_gap clear of the (fixed) layout."""
+        rel = draw(k).clone()
+        for _ in range(rounds):
+            bad = self.clearance(rel[0], rel[1], envs=slice(0, 1)) < self.config.min_gap
+            if not bool(bad.any()):
+                return rel
+            rel[:, bad] = draw(int(bad.sum()))
+        raise ConfigError(
+            f"layout {self.config.layout!r}: no evader spawn {self.config.min_gap:g} m clear "
+            f"of the obstacles in {rounds} draws; widen WorldConfig.spawn_radius"
+        )
+
+    # ------------------------------------------------------------------ queries
+    def clearance(self, x: Tensor, y: Tensor, envs=None) -> Tensor:
+        """Signed distance of points (..., N) to the nearest obstacle of their environment
+        (negative inside); envs selects the layouts' env columns (a slice of one broadcasts
+        a fixed layout)."""
+        c = self.circles if envs is None else self.circles[:, :, envs]
+        b = self.boxes if envs is None else self.boxes[:, :, envs]
+        x, y = x.unsqueeze(-2), y.unsqueeze(-2)  # (..., 1, N) against (slot, N)
+        out = torch.full(torch.broadcast_shapes(x.shape[:-2] + x.shape[-1:]), math.inf,
+                         device=x.device, dtype=x.dtype)  # fmt: skip
+        if c.shape[1]:
+            d = torch.hypot(x - c[0], y - c[1]) - c[2]
+            out = torch.minimum(out, d.amin(-2))
+        if b.shape[1]:
+            qx, qy = (x - b[0]).abs() - b[2], (y - b[1]).abs() - b[3]
+            outside = torch.hypot(qx.clamp(min=0), qy.clamp(min=0))
+            d = outside + torch.maximum(qx, qy).clamp(max=0)
+            out = torch.minimum(out, d.amin(-2))
+        return out
+
+    def first_hit(self, x0: Tensor, y0: Tensor, x1: Tensor, y1: Tensor) -> Tensor:
+        """Fraction t in [0, 1] of each segment (x0, y0) -> (x1, y1), shaped (..., N), before
+        it first enters an obstacle of its environment (1: clear all the way)."""
+        x0, y0 = x0.unsqueeze(-2), y0.unsqueeze(-2)
+        dx, dy = x1.unsqueeze(-2) - x0, y1.unsqueeze(-2) - y0
+        t = torch.ones(torch.broadcast_shapes(x0.shape[:-2] + x0.shape[-1:]),
+                       device=x0.device, dtype=x0.dtype)  # fmt: skip
+        c, b = self.circles, self.boxes
+        if c.shape[1]:
+            # |p0 + t d - c|^2 = r^2: a t^2 + 2 b t + c0 = 0, entering at the smaller root
+            ox, oy = x0 - c[0], y0 - c[1]
+            a = (dx * dx + dy * dy).clamp(min=1e-12)
+            bb = ox * dx + oy * dy
+            c0 = ox * ox + oy * oy - c[2] * c[2]
+            disc = bb * bb - a * c0
+            root = (-bb - disc.clamp(min=0).sqrt()) / a
+            hit = (disc >= 0) & (root <= 1) & ((root >= 0) | (c0 < 0))
+            t = torch.minimum(t, torch.where(hit, root.clamp(min=0), 1.0).amin(-2))
+        if b.shape[1]:
+            # slabs: the segment is inside the box for t in [max of entries, min of exits]
+            tiny = 1e-12
+            ix = 1.0 / torch.where(dx.abs() < tiny, tiny, dx)
+            iy = 1.0 / torch.where(dy.abs() < tiny, tiny, dy)
+            ax, bx = (b[0] - b[2] - x0) * ix, (b[0] + b[2] - x0) * ix
+            ay, by = (b[1] - b[3] - y0) * iy, (b[1] + b[3] - y0) * iy
+            enter = torch.maximum(torch.minimum(ax, bx), torch.minimum(ay, by))
+            leave = torch.minimum(torch.maximum(ax, bx), torch.maximum(ay, by))
+            hit = (enter <= leave) & (leave >= 0) & (enter <= 1) & (b[2] > 0)
+            t = torch.minimum(t, torch.where(hit, enter.clamp(min=0), 1.0).amin(-2))
+        return t
+
+    def blocked(self, x0: Tensor, y0: Tensor, x1: Tensor, y1: Tensor) -> Tensor:
+        """Whether each segment meets an obstacle (the line of sight between its ends)."""
+        return self.first_hit(x0, y0, x1, y1) < 1
+
+
+# ---------------------------------------------------------------------- the fused CPU step
+# The step's queries in torch cost ~40 kernels over (agent, slot, env) tensors (2.7 ms of a
+# 6.8 ms step at 4096 envs and 8 obstacles); one compiled loop over the environments does the
+# cut and the line of sight while each layout is in cache. Same formulas as first_hit, in
+# float64 (tests/test_world_obstacles.py compares the two).
+
+
+def _hit(x0, y0, dx, dy, circles, boxes, e):
+    t = 1.0
+    a = max(dx * dx + dy * dy, 1e-12)
+    # the segment's bounding box: an obstacle whose own box misses it is skipped
+    lo_x, hi_x = min(x0, x0 + dx), max(x0, x0 + dx)
+    lo_y, hi_y = min(y0, y0 + dy), max(y0, y0 + dy)
+    for j in range(circles.shape[1]):
+        cx, cy, r = circles[0, j, e], circles[1, j, e], circles[2, j, e]
+        if cx + r < lo_x or cx - r > hi_x or cy + r < lo_y or cy - r > hi_y:
+            continue
+        ox, oy = x0 - cx, y0 - cy
+        b = ox * dx + oy * dy
+        c0 = ox * ox + oy * oy - r * r
+        disc = b * b - a * c0
+        if disc >= 0:
+            root = (-b - math.sqrt(disc)) / a
+            if root <= 1 and (root >= 0 or c0 < 0):
+                t = min(t, max(root, 0.0))
+    for j in range(boxes.shape[1]):
+        cx, cy, hx, hy = boxes[0, j, e], boxes[1, j, e], boxes[2, j, e], boxes[3, j, e]
+        if hx <= 0 or cx + hx < lo_x or cx - hx > hi_x or cy + hy < lo_y or cy - hy > hi_y:
+            continue
+        ix = 1.0 / (dx if abs(dx) >= 1e-12 else 1e-12)
+        iy = 1.0 / (dy if abs(dy) >= 1e-12 else 1e-12)
+        ax, bx = (cx - hx - x0) * ix, (cx + hx - x0) * ix
+        ay, by = (cy - hy - y0) * iy, (cy + hy - y0) * iy
+        enter = max(min(ax, bx), min(ay, by))
+        leave = min(max(ax, bx), max(ay, by))
+        if enter <= leave and leave >= 0 and enter <= 1:
+            t = min(t, max(enter, 0.0))
+    return t
+
+
+def _obstruct_kernel(pose, xy0, circles, boxes, collided, sight, blocked):
+    """Cut both agents' chords xy0 -> pose at their first hit (in place), flag collided
+    (2, N); where `sight`, flag blocked (N,) lines of sight between the cut positions."""
+    for e in range(pose.shape[2]):
+        for k in range(2):
+            x0, y0 = xy0[0, k, e], xy0[1, k, e]
+            dx, dy = pose[0, k, e] - x0, pose[1, k, e] - y0
+            t = _hit(x0, y0, dx, dy, circles, boxes, e)
+            collided[k, e] = t < 1
+            if t < 1:
+                keep = max(t - STOP_SHORT / max(math.sqrt(dx * dx + dy * dy), 1e-12), 0.0)
+                pose[0, k, e] = x0 + keep * dx
+                pose[1, k, e] = y0 + keep * dy
+        if sight:
+            xp, yp = pose[0, 0, e], pose[1, 0, e]
+            blocked[e] = _hit(xp, yp, pose[0, 1, e] - xp, pose[1, 1, e] - yp, circles, boxes, e) < 1
+
+
+try:
+    import numba
+
+    _opts = dict(cache=True, nogil=True, error_model="numpy")
+    _hit = numba.njit(inline="always", **_opts)(_hit)
+    obstruct_kernel = numba.njit(**_opts)(_obstruct_kernel)
+except ImportError:  # the torch path serves
+    obstruct_kernel = None

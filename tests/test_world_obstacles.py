@@ -1,0 +1,199 @@
+"""Obstacles in the batched world: no agent ever ends a step inside one, the camera never sees
+through one (both against brute force along the segment), spawns are clear, the fused CPU step
+is the torch one, and bad configs are one line."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from core.checks import ConfigError
+from learning.world.env import PursuitEvasionEnv, WorldConfig
+from learning.world.obstacles import LAYOUTS, ObstacleConfig, Obstacles
+from learning.world.overrides import world_overrides
+from learning.world.sensing import SensingConfig
+
+N = 256
+
+
+def brute_first_hit(obstacles: Obstacles, x0, y0, x1, y1, samples: int = 2001) -> torch.Tensor:
+    """The first of `samples` points along each segment that lies inside an obstacle, as a
+    fraction of the segment (1 where none does): a test by points alone."""
+    s = torch.linspace(0, 1, samples, dtype=torch.float64)[:, None]
+    x = x0.double() + s * (x1 - x0).double()
+    y = y0.double() + s * (y1 - y0).double()
+    inside = obstacles_double(obstacles).clearance(x, y) < 0  # (samples, N)
+    first = torch.where(inside.any(0), inside.double().argmax(0).double() / (samples - 1), 1.0)
+    return first
+
+
+def obstacles_double(obstacles: Obstacles) -> Obstacles:
+    out = Obstacles.__new__(Obstacles)
+    out.circles, out.boxes = obstacles.circles.double(), obstacles.boxes.double()
+    return out
+
+
+def random_actions(seed: int, steps: int, n: int) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    return torch.rand(steps, n, 2, generator=g) * torch.tensor([6.0, 8.0]) - torch.tensor([3, 4])
+
+
+@pytest.mark.parametrize("layout", LAYOUTS)
+@pytest.mark.parametrize("lag_tau", [0.0, 0.3])
+def test_no_agent_ever_ends_a_step_inside_an_obstacle(layout, lag_tau):
+    density = {"random": 0.25}.get(layout)  # dense: many collisions
+    obstacles = {"layout": layout, **({"density": density} if density else {})}
+    cfg = WorldConfig(num_envs=N, obstacles=obstacles, lag_tau=lag_tau, seed=3)
+    env = PursuitEvasionEnv(cfg, "dubins", sensing=SensingConfig())
+    env.reset()
+    collisions = 0
+    for a in random_actions(1, 150, N):
+        before = env.pose.clone()
+        env.step(a)
+        clear = env.obstacles.clearance(env.pose[0], env.pose[1])
+        fresh = env.step_count == 0  # just reset: a new layout and spawn
+        assert bool((clear[:, ~fresh] > 0).all()), "an agent ended a step inside an obstacle"
+        assert bool((clear[:, fresh] >= cfg.obstacles.min_gap - 1e-4).all())
+        # a cut motion stops short of where it hit, on the chord it drove
+        cut = env.collided & ~fresh
+        if bool(cut.any()):
+            moved = (env.pose[:2] - before[:2]).norm(dim=0)
+            assert bool((moved[cut] < 3.0 * cfg.dt + 1e-4).all())
+        collisions += int(cut.sum())
+    assert collisions > 50  # the property was put to the test
+
+
+def test_a_detection_never_passes_through_an_obstacle():
+    cfg = WorldConfig(num_envs=N, obstacles={"density": 0.2}, seed=5)
+    sensing = SensingConfig()
+    env = PursuitEvasionEnv(cfg, "random", sensing=sensing)
+    env.reset()
+    seen_blocked = checked = hidden = 0
+    for a in random_actions(2, 60, N):
+        env.step(a)
+        fresh = env.step_count == 0
+        rel = torch.stack([env.rel[:, 0], env.rel[:, 1], env.rel[:, 2]])
+        in_view = env.detector.in_view(rel)
+        x0, y0, x1, y1 = env._xp, env._yp, env._xe, env._ye
+        truth = brute_first_hit(env.obstacles, x0, y0, x1, y1, samples=1001) < 1
+        ok = ~fresh
+        seen = env.detector.visible
+        seen_blocked += int((seen & truth & ok).sum())
+        # in view and clear by a margin (the brute force's resolution): detected
+        length = torch.hypot(x1 - x0, y1 - y0)
+        margin = obstacles_double(env.obstacles)
+        s = torch.linspace(0, 1, 401, dtype=torch.float64)[:, None]
+        gap = margin.clearance(x0.double() + s * (x1 - x0).double(),
+                               y0.double() + s * (y1 - y0).double()).amin(0)  # fmt: skip
+        sure = in_view & ok & (gap > length.double() / 400 + 1e-3)
+        assert bool(seen[sure].all())
+        checked += int(sure.sum())
+        hidden += int((in_view & truth & ok).sum())
+    assert seen_blocked == 0
+    assert checked > 500 and hidden > 100  # both sides were exercised
+
+
+@pytest.mark.parametrize("layout", LAYOUTS)
+def test_first_hit_matches_a_brute_force_walk_and_the_fused_step_matches_torch(layout):
+    g = torch.Generator().manual_seed(7)
+    ob = Obstacles(ObstacleConfig(layout=layout, density=0.2), N, device="cpu",
+                   dtype=torch.float64, generator=g)  # fmt: skip
+    if ob.random:
+        ob.reset(torch.arange(N), ob.sample(torch.zeros(2, N)))
+    p = torch.rand(4, N, generator=g, dtype=torch.float64) * 16 - 8
+    x0, y0, x1, y1 = p
+    t = ob.first_hit(x0, y0, x1, y1)
+    brute = brute_first_hit(ob, x0, y0, x1, y1)
+    start_free = ob.clearance(x0, y0) > 0
+    step = 1 / 2000
+    apart = ((t - brute).abs() > 2 * step) & start_free
+    # where the walk disagrees, the segment only grazes an obstacle between two of its points
+    s = torch.linspace(0, 1, 2001, dtype=torch.float64)[:, None]
+    depth = ob.clearance(x0 + s * (x1 - x0), y0 + s * (y1 - y0)).amin(0)
+    length = torch.hypot(x1 - x0, y1 - y0)
+    assert bool((depth[apart] > -length[apart] * step).all())
+    assert int(apart.sum()) <= 2
+    assert 0.1 < float((t < 1).double().mean()) < 0.99
+
+    # the fused step (numba) against the torch path on the same chords, in a world
+    from learning.world import obstacles as module
+
+    if module.obstruct_kernel is None:
+        pytest.skip("numba is not installed: the torch path is the only one")
+    results = []
+    for fused in (True, False):
+        cfg = WorldConfig(num_envs=N, obstacles={"layout": layout, "density": 0.2}, seed=11,
+                          dtype="float64")  # fmt: skip
+        env = PursuitEvasionEnv(cfg, "random", sensing=SensingConfig())
+        if not fused:
+            env._fused = None
+        env.reset()
+        poses, seen = [], []
+        for a in random_actions(4, 60, N):
+            env.step(a.double())
+            poses.append(env.pose.clone())
+            seen.append(env.detector.visible.clone())
+        results.append((torch.stack(poses), torch.stack(seen), env.collisions.clone()))
+    (pf, sf, cf), (pt, st, ct) = results
+    assert torch.allclose(pf, pt, atol=1e-6)
+    assert bool((sf == st).all()) and bool((cf == ct).all()) and int(cf.sum()) > 0
+
+
+def test_spawns_are_clear_and_evaluation_refuses_a_start_inside():
+    for layout in LAYOUTS:
+        cfg = WorldConfig(num_envs=512, obstacles=layout, seed=1)
+        env = PursuitEvasionEnv(cfg, "random")
+        env.reset()
+        clear = env.obstacles.clearance(env.pose[0], env.pose[1])
+        assert bool((clear >= cfg.obstacles.min_gap - 1e-4).all()), layout
+    cfg = WorldConfig(num_envs=2, obstacles="pillars", auto_reset=False)
+    env = PursuitEvasionEnv(cfg, "random")
+    with pytest.raises(ValueError, match="1 of 2 initial states put the evader inside"):
+        env.reset(initial=torch.tensor([[1.5, 1.5, 0.0], [3.0, 0.0, 0.0]]))
+    env.reset(initial=torch.tensor([[3.0, 0.0, 0.0], [0.0, 3.0, 0.0]]))  # clear: accepted
+
+
+def test_the_open_world_is_unchanged_and_obstacles_are_a_world_option():
+    """Off by default; the layouts' random stream is a fourth one, so spawns, the evader and
+    sensing draw as they did without it."""
+    base = PursuitEvasionEnv(WorldConfig(num_envs=64, seed=2), "random")
+    room = PursuitEvasionEnv(WorldConfig(num_envs=64, seed=2, obstacles="room"), "random")
+    assert base.obstacles is None and WorldConfig().obstacles is None
+    base.reset()
+    room.reset()
+    rnd = PursuitEvasionEnv(WorldConfig(num_envs=64, seed=2, obstacles="random"), "random")
+    rnd.reset()
+    assert torch.equal(base.pose, rnd.pose)  # a random layout is drawn around the same spawns
+    over = world_overrides(['obstacles={"layout": "corridor", "min_gap": 0.3}'])
+    assert WorldConfig(**over).obstacles == ObstacleConfig(layout="corridor", min_gap=0.3)
+    assert WorldConfig(obstacles="pillars").obstacles.layout == "pillars"
+
+
+@pytest.mark.parametrize(
+    "value, message",
+    [
+        ("forest", "layout"),
+        ({"layout": "random", "density": 0.9}, "density"),
+        ({"layout": "random", "circles": 0, "boxes": 0}, "circles \\+ boxes"),
+        ({"lyout": "room"}, "unknown fields lyout"),
+        (5, "must be a layout name"),
+        ({"occlusion": "yes"}, "occlusion"),
+    ],
+)
+def test_bad_obstacle_configs_are_one_line(value, message):
+    with pytest.raises(ConfigError, match=message) as e:
+        WorldConfig(obstacles=value)
+    assert "\n" not in str(e.value)
+
+
+def test_an_evader_behind_a_wall_is_hidden_and_seen_once_clear():
+    """The corridor's wall between the two: in the cone, out of sight; moved clear: seen."""
+    cfg = WorldConfig(num_envs=2, obstacles="corridor", auto_reset=False)
+    env = PursuitEvasionEnv(cfg, "random", sensing=SensingConfig())
+    # evaders ahead-left beyond the wall at y = 2.0-2.4, and ahead inside the corridor
+    env.reset(initial=torch.tensor([[6.0, 3.2, 0.0], [6.0, 1.0, 0.0]]))
+    env.step(torch.zeros(2, 2))
+    assert bool(env.detector.in_view(env.rel.T).all())  # both in the cone
+    assert float(env.pose[1, 1, 0]) > 2.4 and float(env.pose[1, 1, 1]) < 2.0
+    assert np.array_equal(env.detector.visible.numpy(), [False, True])
