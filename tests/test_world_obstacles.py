@@ -197,3 +197,30 @@ def test_an_evader_behind_a_wall_is_hidden_and_seen_once_clear():
     assert bool(env.detector.in_view(env.rel.T).all())  # both in the cone
     assert float(env.pose[1, 1, 0]) > 2.4 and float(env.pose[1, 1, 1]) < 2.0
     assert np.array_equal(env.detector.visible.numpy(), [False, True])
+
+
+@pytest.mark.parametrize("config", [ObstacleConfig(), ObstacleConfig(density=0.3, boxes=6)])
+def test_the_fused_placement_is_the_torch_one(config):
+    """Random layouts: the numba loop and the torch ops place the same obstacles from the
+    same draws (the dense config leaves slots empty: no room after every try)."""
+    from learning.world import obstacles as module
+
+    if module.place_kernel is None:
+        pytest.skip("numba is not installed: the torch path is the only one")
+    ev = torch.rand(2, 512, generator=torch.Generator().manual_seed(1)) * 8 - 4
+    out = []
+    for fused in (True, False):
+        ob = Obstacles(config, 1, device="cpu", dtype=torch.float32,
+                       generator=torch.Generator().manual_seed(3))  # fmt: skip
+        out.append(ob.sample(ev, fused))
+    (c1, b1), (c2, b2) = out
+    assert torch.equal(c1, c2) and torch.equal(b1, b2)
+    placed = torch.cat([c1[0], b1[0]]) < 1e5
+    assert bool(placed.any())
+    if config.density == 0.3:
+        assert not bool(placed.all())
+    # what was placed keeps its gap: bounding circles apart, and off both spawns
+    ob = Obstacles(config, 512, device="cpu", dtype=torch.float32, generator=torch.Generator())
+    ob.reset(torch.arange(512), (c1, b1))
+    assert bool((ob.clearance(torch.zeros(512), torch.zeros(512)) >= config.min_gap - 1e-4).all())
+    assert bool((ob.clearance(ev[0], ev[1]) >= config.min_gap - 1e-4).all())

@@ -26,6 +26,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -95,6 +96,51 @@ def _named(layout: str) -> tuple[list, list]:
     raise ValueError(layout)
 
 
+def _place_torch(u, ev, n_circles, area, extent, gap):
+    """Obstacles.sample's placement in torch ops: u (slot, 4, try, k) uniforms, ev (2, k)."""
+    k = ev.shape[1]
+    kw = dict(device=ev.device, dtype=ev.dtype)
+    zeros = torch.zeros(1, k, **kw)
+    px, py, pr = [zeros, ev[:1]], [zeros, ev[1:]], [zeros, zeros]
+    circles = torch.full((3, n_circles, k), PARKED, **kw)
+    circles[2] = 0.0
+    boxes = torch.full((4, u.shape[0] - n_circles, k), PARKED, **kw)
+    boxes[2:] = 0.0
+    for slot in range(u.shape[0]):
+        us = u[slot]
+        cx, cy = (2 * us[0] - 1) * extent, (2 * us[1] - 1) * extent
+        scale = 0.75 + 0.5 * us[2]
+        if slot < n_circles:
+            rho = math.sqrt(area / math.pi) * scale
+        else:
+            ratio = 0.5 + 1.5 * us[3]  # side ratio hx / hy in [0.5, 2]
+            hx = 0.5 * torch.sqrt(area * ratio) * scale
+            hy = 0.5 * torch.sqrt(area / ratio) * scale
+            rho = torch.sqrt(hx * hx + hy * hy)
+        placed_x, placed_y, placed_r = torch.cat(px), torch.cat(py), torch.cat(pr)
+        dx, dy = cx[:, None] - placed_x, cy[:, None] - placed_y  # (try, placed, k)
+        room = (torch.sqrt(dx * dx + dy * dy) >= rho[:, None] + placed_r + gap).all(1)
+        found = room.any(0)
+        first = room.to(torch.int8).argmax(0)[None]  # the first try with room
+
+        def pick(t, first=first):
+            return t.gather(0, first)[0]
+
+        x, y = torch.where(found, pick(cx), PARKED), torch.where(found, pick(cy), PARKED)
+        rho_k = torch.where(found, pick(rho), 0.0)
+        if slot < n_circles:
+            circles[0, slot], circles[1, slot], circles[2, slot] = x, y, rho_k
+        else:
+            j = slot - n_circles
+            boxes[0, j], boxes[1, j] = x, y
+            boxes[2, j] = torch.where(found, pick(hx), 0.0)
+            boxes[3, j] = torch.where(found, pick(hy), 0.0)
+        px.append(x[None])
+        py.append(y[None])
+        pr.append(rho_k[None])
+    return circles, boxes
+
+
 class Obstacles:
     """The layouts of N environments and the queries on them."""
 
@@ -137,56 +183,29 @@ class Obstacles:
             return
         self.circles[:, :, idx], self.boxes[:, :, idx] = layout
 
-    def sample(self, evader_xy: Tensor) -> tuple[Tensor, Tensor]:
+    def sample(self, evader_xy: Tensor, fused: bool = True) -> tuple[Tensor, Tensor]:
         """k random layouts (circles (3, Kc, k), boxes (4, Kb, k)), each clear of the pursuer
-        at the origin and of its evader at evader_xy (2, k)."""
+        at the origin and of its evader at evader_xy (2, k). Every slot tries _TRIES
+        candidates and keeps the first with room (bounding circles min_gap apart, spawns as
+        points); one loop over the environments (numba, on the CPU; fused=False: the same
+        placement in torch ops, ~12 us per layout at 512 a call against ~1 us)."""
         cfg, k = self.config, evader_xy.shape[1]
-        kw, g = self._kw, self.generator
-        extent, gap = cfg.extent, cfg.min_gap
-        area = cfg.density * (2 * extent) ** 2 / (cfg.circles + cfg.boxes)
-        # placed so far: bounding circles (x, y, rho), the spawn points as radius-0 discs
-        zeros = torch.zeros(1, k, **kw)
-        px = [zeros, evader_xy[:1]]
-        py = [zeros, evader_xy[1:]]
-        pr = [zeros, zeros]
-        circles = torch.full((3, self.circles.shape[1], k), PARKED, **kw)
-        circles[2] = 0.0
-        boxes = torch.full((4, self.boxes.shape[1], k), PARKED, **kw)
-        boxes[2:] = 0.0
-        slots = [("circle", j) for j in range(cfg.circles)] + [("box", j) for j in range(cfg.boxes)]
-        for kind, j in slots:
-            u = torch.rand(5, _TRIES, k, generator=g, device=kw["device"], dtype=kw["dtype"])
-            cx, cy = (2 * u[0] - 1) * extent, (2 * u[1] - 1) * extent
-            scale = 0.75 + 0.5 * u[2]
-            if kind == "circle":
-                r = math.sqrt(area / math.pi) * scale
-                rho = r
-            else:
-                ratio = 0.5 + 1.5 * u[3]  # side ratio hx / hy in [0.5, 2]
-                hx = 0.5 * torch.sqrt(area * ratio) * scale
-                hy = 0.5 * torch.sqrt(area / ratio) * scale
-                rho = torch.hypot(hx, hy)
-            placed_x, placed_y, placed_r = torch.cat(px), torch.cat(py), torch.cat(pr)
-            dist = torch.hypot(cx[:, None] - placed_x, cy[:, None] - placed_y)  # (try, placed, k)
-            room = (dist >= rho[:, None] + placed_r + gap).all(1)  # (try, k)
-            found = room.any(0)
-            first = room.to(torch.int8).argmax(0)[None]  # the first try with room
-
-            def pick(t, first=first):
-                return t.gather(0, first)[0]
-
-            x, y = torch.where(found, pick(cx), PARKED), torch.where(found, pick(cy), PARKED)
-            rho_k = torch.where(found, pick(rho), 0.0)
-            if kind == "circle":
-                circles[0, j], circles[1, j], circles[2, j] = x, y, rho_k
-            else:
-                boxes[0, j], boxes[1, j] = x, y
-                boxes[2, j] = torch.where(found, pick(hx), 0.0)
-                boxes[3, j] = torch.where(found, pick(hy), 0.0)
-            px.append(x[None])
-            py.append(y[None])
-            pr.append(rho_k[None])
-        return circles, boxes
+        n_slots = cfg.circles + cfg.boxes
+        u = torch.rand(n_slots, 4, _TRIES, k, generator=self.generator,
+                       device=evader_xy.device, dtype=torch.float64)  # fmt: skip
+        ev = evader_xy.to(torch.float64)
+        area = cfg.density * (2 * cfg.extent) ** 2 / n_slots
+        if fused and place_kernel is not None:
+            circles = np.full((3, cfg.circles, k), PARKED)
+            circles[2] = 0.0
+            boxes = np.full((4, cfg.boxes, k), PARKED)
+            boxes[2:] = 0.0
+            place_kernel(u.cpu().numpy(), ev.cpu().numpy(), cfg.circles, area, cfg.extent,
+                         cfg.min_gap, circles, boxes)  # fmt: skip
+            circles, boxes = torch.from_numpy(circles), torch.from_numpy(boxes)
+        else:
+            circles, boxes = _place_torch(u, ev, cfg.circles, area, cfg.extent, cfg.min_gap)
+        return circles.to(**self._kw), boxes.to(**self._kw)
 
     def resample_spawns(self, draw, k: int, rounds: int = 64) -> Tensor:
         """k spawns (3, k) from draw(k) whose evader is min_gap clear of the (fixed) layout."""
@@ -272,7 +291,7 @@ def _hit(x0, y0, dx, dy, circles, boxes, e):
     lo_y, hi_y = min(y0, y0 + dy), max(y0, y0 + dy)
     for j in range(circles.shape[1]):
         cx, cy, r = circles[0, j, e], circles[1, j, e], circles[2, j, e]
-        if cx + r < lo_x or cx - r > hi_x or cy + r < lo_y or cy - r > hi_y:
+        if (cx + r < lo_x) | (cx - r > hi_x) | (cy + r < lo_y) | (cy - r > hi_y):
             continue
         ox, oy = x0 - cx, y0 - cy
         b = ox * dx + oy * dy
@@ -284,7 +303,7 @@ def _hit(x0, y0, dx, dy, circles, boxes, e):
                 t = min(t, max(root, 0.0))
     for j in range(boxes.shape[1]):
         cx, cy, hx, hy = boxes[0, j, e], boxes[1, j, e], boxes[2, j, e], boxes[3, j, e]
-        if hx <= 0 or cx + hx < lo_x or cx - hx > hi_x or cy + hy < lo_y or cy - hy > hi_y:
+        if (hx <= 0) | (cx + hx < lo_x) | (cx - hx > hi_x) | (cy + hy < lo_y) | (cy - hy > hi_y):
             continue
         ix = 1.0 / (dx if abs(dx) >= 1e-12 else 1e-12)
         iy = 1.0 / (dy if abs(dy) >= 1e-12 else 1e-12)
@@ -315,11 +334,50 @@ def _obstruct_kernel(pose, xy0, circles, boxes, collided, sight, blocked):
             blocked[e] = _hit(xp, yp, pose[0, 1, e] - xp, pose[1, 1, e] - yp, circles, boxes, e) < 1
 
 
+def _place(u, ev, n_circles, area, extent, gap, circles, boxes):
+    """_place_torch's placement, one environment at a time; fills circles and boxes."""
+    n_slots, tries, k = u.shape[0], u.shape[2], u.shape[3]
+    px, py, pr = np.zeros(n_slots + 2), np.zeros(n_slots + 2), np.zeros(n_slots + 2)
+    r0 = math.sqrt(area / math.pi)
+    for e in range(k):
+        px[1], py[1] = ev[0, e], ev[1, e]
+        n = 2
+        for slot in range(n_slots):
+            for t in range(tries):
+                cx, cy = (2 * u[slot, 0, t, e] - 1) * extent, (2 * u[slot, 1, t, e] - 1) * extent
+                scale = 0.75 + 0.5 * u[slot, 2, t, e]
+                hx = hy = 0.0
+                if slot < n_circles:
+                    rho = r0 * scale
+                else:
+                    ratio = 0.5 + 1.5 * u[slot, 3, t, e]
+                    hx = 0.5 * math.sqrt(area * ratio) * scale
+                    hy = 0.5 * math.sqrt(area / ratio) * scale
+                    rho = math.sqrt(hx * hx + hy * hy)
+                room = True
+                for q in range(n):
+                    dx, dy = cx - px[q], cy - py[q]
+                    if math.sqrt(dx * dx + dy * dy) < rho + pr[q] + gap:
+                        room = False
+                        break
+                if room:
+                    if slot < n_circles:
+                        circles[0, slot, e], circles[1, slot, e], circles[2, slot, e] = cx, cy, rho
+                    else:
+                        j = slot - n_circles
+                        boxes[0, j, e], boxes[1, j, e] = cx, cy
+                        boxes[2, j, e], boxes[3, j, e] = hx, hy
+                    px[n], py[n], pr[n] = cx, cy, rho
+                    n += 1
+                    break
+
+
 try:
     import numba
 
     _opts = dict(cache=True, nogil=True, error_model="numpy")
     _hit = numba.njit(inline="always", **_opts)(_hit)
     obstruct_kernel = numba.njit(**_opts)(_obstruct_kernel)
-except ImportError:  # the torch path serves
-    obstruct_kernel = None
+    place_kernel = numba.njit(**_opts)(_place)
+except ImportError:  # the torch paths serve
+    obstruct_kernel = place_kernel = None
