@@ -224,3 +224,24 @@ def test_the_fused_placement_is_the_torch_one(config):
     ob.reset(torch.arange(512), (c1, b1))
     assert bool((ob.clearance(torch.zeros(512), torch.zeros(512)) >= config.min_gap - 1e-4).all())
     assert bool((ob.clearance(ev[0], ev[1]) >= config.min_gap - 1e-4).all())
+
+
+def test_the_gymnasium_and_pettingzoo_envs_take_obstacles():
+    gymnasium = pytest.importorskip("gymnasium")
+    import learning.adapters.gymnasium  # noqa: F401  (registers the envs)
+
+    envs = gymnasium.make_vec("hjpursuit/Pursuit-v0", num_envs=8, world={"obstacles": "pillars"})
+    envs.reset(seed=0)
+    for _ in range(20):
+        envs.step(envs.action_space.sample())
+    world = envs.unwrapped._b.env
+    assert world.obstacles is not None and world.obstacles.config.layout == "pillars"
+    assert bool((world.obstacles.clearance(world.pose[0], world.pose[1]) > 0).all())
+    pz = pytest.importorskip("learning.adapters.pettingzoo")
+    env = pz.parallel_env(world={"obstacles": "room"})
+    env.reset(seed=1)
+    for _ in range(20):
+        env.step({a: env.action_space(a).sample() for a in env.agents})
+    world = env._b.env
+    assert world.obstacles.config.layout == "room"
+    assert bool((world.obstacles.clearance(world.pose[0], world.pose[1]) > 0).all())
