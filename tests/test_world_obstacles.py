@@ -4,13 +4,15 @@ is the torch one, and bad configs are one line."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
 
 from core.checks import ConfigError
 from learning.world.env import PursuitEvasionEnv, WorldConfig
-from learning.world.obstacles import LAYOUTS, ObstacleConfig, Obstacles
+from learning.world.obstacles import LAYOUTS, STOP_SHORT, ObstacleConfig, Obstacles
 from learning.world.overrides import world_overrides
 from learning.world.sensing import SensingConfig
 
@@ -49,17 +51,17 @@ def test_no_agent_ever_ends_a_step_inside_an_obstacle(layout, lag_tau):
     env.reset()
     collisions = 0
     for a in random_actions(1, 150, N):
-        before = env.pose.clone()
         env.step(a)
         clear = env.obstacles.clearance(env.pose[0], env.pose[1])
         fresh = env.step_count == 0  # just reset: a new layout and spawn
-        assert bool((clear[:, ~fresh] > 0).all()), "an agent ended a step inside an obstacle"
+        # never inside, and never within 0.5 mm (cut_chords), up to float32 round-off
+        assert bool((clear[:, ~fresh] > STOP_SHORT / 2 - 1e-5).all()), "an agent ended inside"
         assert bool((clear[:, fresh] >= cfg.obstacles.min_gap - 1e-4).all())
-        # a cut motion stops short of where it hit, on the chord it drove
+        # a cut motion stops within one step's chord of the obstacle it drove into
         cut = env.collided & ~fresh
-        if bool(cut.any()):
-            moved = (env.pose[:2] - before[:2]).norm(dim=0)
-            assert bool((moved[cut] < 3.0 * cfg.dt + 1e-4).all())
+        reach = max(cfg.pursuer.v[1], cfg.evader.v[1]) * cfg.dt
+        assert bool((clear[cut] <= reach + 1e-4).all())
+        assert bool((env.collisions[cut] >= 1).all())
         collisions += int(cut.sum())
     assert collisions > 50  # the property was put to the test
 
@@ -119,7 +121,7 @@ def test_first_hit_matches_a_brute_force_walk_and_the_fused_step_matches_torch(l
     # the fused step (numba) against the torch path on the same chords, in a world
     from learning.world import obstacles as module
 
-    if module.obstruct_kernel is None:
+    if module.kernels() is None:
         pytest.skip("numba is not installed: the torch path is the only one")
     results = []
     for fused in (True, False):
@@ -205,7 +207,7 @@ def test_the_fused_placement_is_the_torch_one(config):
     same draws (the dense config leaves slots empty: no room after every try)."""
     from learning.world import obstacles as module
 
-    if module.place_kernel is None:
+    if module.kernels() is None:
         pytest.skip("numba is not installed: the torch path is the only one")
     ev = torch.rand(2, 512, generator=torch.Generator().manual_seed(1)) * 8 - 4
     out = []
@@ -245,3 +247,35 @@ def test_the_gymnasium_and_pettingzoo_envs_take_obstacles():
     world = env._b.env
     assert world.obstacles.config.layout == "room"
     assert bool((world.obstacles.clearance(world.pose[0], world.pose[1]) > 0).all())
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_a_pursuer_grazing_a_wall_is_never_stuck_and_its_filter_sees_it_stop(fused):
+    """Pursuers driven along the room's inner wall at grazing angles (where 1 mm along the
+    chord is far less than 1 mm off the face), then turned away: every one moves off again.
+    One driven into the wall stops, and the velocity the filter is fed says so."""
+    n = 2048
+    cfg = WorldConfig(num_envs=n, obstacles="room", auto_reset=False, future_steps=0)
+    env = PursuitEvasionEnv(cfg, "straight", sensing=SensingConfig())
+    if not fused:
+        env._fused = None
+    env.reset(initial=torch.tensor([[-4.0, -4.0, 0.0]]).expand(n, 3))
+    # the wall x in [2.7, 3.3], y in [-2.5, 0.5]: approach its left face from x = 2.69..2.7
+    g = torch.Generator().manual_seed(0)
+    env.pose[0, 0] = 2.699 - 4e-3 * torch.rand(n, generator=g)  # 1-5 mm off the face
+    env.pose[1, 0] = -2.3
+    env.pose[2, 0] = math.pi / 2 - 1e-3 - 4e-3 * torch.rand(n, generator=g)  # +y, into it
+    for _ in range(3):
+        env.step(torch.tensor([[3.0, 0.0]]).expand(n, 2))
+    assert int((env.collisions[0] > 0).sum()) > n // 4
+    assert bool((env.obstacles.clearance(env.pose[0, :1], env.pose[1, :1]) > 0).all())
+    env.pose[2, 0] = math.pi  # turned away from the face
+    start = env.pose[0, 0].clone()
+    env.step(torch.tensor([[3.0, 0.0]]).expand(n, 2))
+    assert bool((env.pose[0, 0] < start - 0.5).all()), "a pursuer stayed stuck on the wall"
+    # straight into the face: stopped short, and the filter is fed the velocity it achieved
+    env.pose[0, 0], env.pose[1, 0], env.pose[2, 0] = 2.5, -1.0, 0.0
+    env.step(torch.tensor([[3.0, 0.0]]).expand(n, 2))
+    assert bool((env.pose[0, 0] < 2.7).all() & (env.pose[0, 0] > 2.69).all())
+    env.step(torch.tensor([[3.0, 0.0]]).expand(n, 2))
+    assert float(env.u[0, 0].abs().max()) < 1e-3 and bool(env.collided[0].all())

@@ -34,7 +34,7 @@ from core.unicycle import (
     wrap_angle_,
 )
 from evaders.base import Evader, EvaderObs, SamplePool, WorldSpec, as_indices
-from learning.world.obstacles import STOP_SHORT, ObstacleConfig, Obstacles, obstruct_kernel
+from learning.world.obstacles import ObstacleConfig, Obstacles, cut_chords, kernels
 from learning.world.sensing import Detector, KalmanFilter, SensingConfig
 
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
@@ -125,7 +125,7 @@ class WorldConfig:
 
 
 def child_seeds(seed: int, n: int) -> list[int]:
-    """Independent seeds for the world's random streams (spawn, evader, sensing)."""
+    """Independent seeds for the world's random streams (spawn, evader, sensing, obstacles)."""
     return [int(s.generate_state(1)[0]) for s in np.random.SeedSequence(seed).spawn(n)]
 
 
@@ -264,9 +264,10 @@ class PursuitEvasionEnv:
             self._blocked = torch.zeros(n, dtype=torch.bool, device=self.device)
             # the fused step on the CPU (numpy views of the buffers, never reallocated)
             self._fused = None
-            if obstruct_kernel is not None and self.device.type == "cpu":
+            self._kept = torch.ones(2, n, **kw)  # the fraction of each chord travelled
+            if self.device.type == "cpu" and kernels() is not None:
                 ob = self.obstacles
-                bufs = (self.pose, self._xy0, ob.circles, ob.boxes, self.collided)
+                bufs = (self.pose, self._xy0, ob.circles, ob.boxes, self.collided, self._kept)
                 self._fused = (*(b.numpy() for b in bufs), self._sight, self._blocked.numpy())
         self._spawns = SamplePool(self._draw_spawns, max(64, n // 8))
         self._views()
@@ -413,6 +414,8 @@ class PursuitEvasionEnv:
         self.advance(action)
         self._observe_extras()
         info = {"captured": self.captured, "truncated": self.truncated, "distance2": self.distance2}
+        if self.obstacles is not None:
+            info["collided"] = self.collided  # (2, N): pursuer, evader; env.collisions counts
         return self.observation(), self.reward, self.done, info
 
     def advance(self, action: Tensor, relative: bool = True) -> None:
@@ -502,24 +505,23 @@ class PursuitEvasionEnv:
         wrap_angle_(self._th.add_(h, alpha=2.0))
 
     def _obstruct(self) -> None:
-        """Cut each agent's motion of this step where its chord first enters an obstacle,
-        STOP_SHORT before it (the heading turns as commanded), and count the collision."""
+        """Cut each agent's motion of this step where its chord first enters an obstacle, just
+        short of it (obstacles.cut_chords; the heading turns as commanded), count the
+        collision, and scale the step's velocities by the fraction travelled, so the filter
+        and the lagged velocity see the motion that happened. The substeps of a lagged step
+        are cut on the step's chord only: their arcs may clip a corner by their sagitta."""
         if self._fused is not None:
-            obstruct_kernel(*self._fused)
-            self.collisions.add_(self.collided)
-            return
-        x0, y0 = self._xy0
-        x, y = self.pose[0], self.pose[1]
-        t = self.obstacles.first_hit(x0, y0, x, y)
-        torch.lt(t, 1.0, out=self.collided)
-        if not bool(self.collided.any()):
-            return
-        dx, dy = x - x0, y - y0
-        length = torch.hypot(dx, dy).clamp(min=1e-12)
-        keep = (t - STOP_SHORT / length).clamp(min=0)
-        self.pose[0] = torch.where(self.collided, x0 + keep * dx, x)
-        self.pose[1] = torch.where(self.collided, y0 + keep * dy, y)
+            kernels()[0](*self._fused)
+        else:
+            x0, y0 = self._xy0
+            x, y, kept = cut_chords(self.obstacles, x0, y0, self.pose[0], self.pose[1])
+            self.pose[0], self.pose[1] = x, y
+            self._kept.copy_(kept)
+            torch.lt(kept, 1.0, out=self.collided)
         self.collisions.add_(self.collided)
+        self._v.mul_(self._kept)
+        if self._lag is not None:
+            self._vel[0].mul_(self._kept[0])
 
     def _relative(self, recompute_offsets: bool) -> None:
         """The evader in the pursuer's frame, into _rel_t (and the offsets and trig reused by

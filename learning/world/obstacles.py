@@ -8,8 +8,11 @@ test can meet it, so every kernel reads every slot without a mask.
 
 One geometric query serves motion and sight: `first_hit(p0, p1)`, the fraction of the segment
 p0 -> p1 travelled before it first enters an obstacle (1 where it stays clear). A step's motion
-is cut there (the agent stops just short of the obstacle it drove into, and the collision is
-counted), and the camera sees the evader only where the segment between the two is clear.
+is cut there (`cut_chords`: the agent stops just short of the obstacle it drove into, or stays
+put where that would leave it within 0.5 mm of one, and the collision is counted), and the
+camera sees the evader only where the segment between the two is clear. Not yet modelled:
+capture is by distance alone (0.8 m reaches across a 0.4 m wall), and the privileged future
+is the evader's plan, which does not know the obstacles.
 
 Layouts (ObstacleConfig.layout):
 - "random": `circles` + `boxes` obstacles, centres uniform in the arena [-extent, extent]^2,
@@ -23,6 +26,7 @@ On the named layouts the evader's spawns are redrawn until they are `min_gap` cl
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -96,16 +100,23 @@ def _named(layout: str) -> tuple[list, list]:
     raise ValueError(layout)
 
 
+def _parked(kc: int, kb: int, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Empty slots (float64): circles (3, kc, k) and boxes (4, kb, k) parked, of size 0."""
+    circles, boxes = np.full((3, kc, k), PARKED), np.full((4, kb, k), PARKED)
+    circles[2] = 0.0
+    boxes[2:] = 0.0
+    return circles, boxes
+
+
 def _place_torch(u, ev, n_circles, area, extent, gap):
     """Obstacles.sample's placement in torch ops: u (slot, 4, try, k) uniforms, ev (2, k)."""
     k = ev.shape[1]
     kw = dict(device=ev.device, dtype=ev.dtype)
     zeros = torch.zeros(1, k, **kw)
     px, py, pr = [zeros, ev[:1]], [zeros, ev[1:]], [zeros, zeros]
-    circles = torch.full((3, n_circles, k), PARKED, **kw)
-    circles[2] = 0.0
-    boxes = torch.full((4, u.shape[0] - n_circles, k), PARKED, **kw)
-    boxes[2:] = 0.0
+    circles, boxes = (
+        torch.from_numpy(a).to(**kw) for a in _parked(n_circles, u.shape[0] - n_circles, k)
+    )
     for slot in range(u.shape[0]):
         us = u[slot]
         cx, cy = (2 * us[0] - 1) * extent, (2 * us[1] - 1) * extent
@@ -159,10 +170,7 @@ class Obstacles:
                 torch.tensor(circles, **kw).T.reshape(3, kc, 1) if kc else None,
                 torch.tensor(boxes, **kw).T.reshape(4, kb, 1) if kb else None,
             )
-        self.circles = torch.full((3, kc, num_envs), PARKED, **kw)
-        self.circles[2] = 0.0
-        self.boxes = torch.full((4, kb, num_envs), PARKED, **kw)
-        self.boxes[2:] = 0.0
+        self.circles, self.boxes = (torch.from_numpy(a).to(**kw) for a in _parked(kc, kb, num_envs))
         if self._fixed is not None:
             self.reset(torch.arange(num_envs, device=device))
 
@@ -195,12 +203,9 @@ class Obstacles:
                        device=evader_xy.device, dtype=torch.float64)  # fmt: skip
         ev = evader_xy.to(torch.float64)
         area = cfg.density * (2 * cfg.extent) ** 2 / n_slots
-        if fused and place_kernel is not None:
-            circles = np.full((3, cfg.circles, k), PARKED)
-            circles[2] = 0.0
-            boxes = np.full((4, cfg.boxes, k), PARKED)
-            boxes[2:] = 0.0
-            place_kernel(u.cpu().numpy(), ev.cpu().numpy(), cfg.circles, area, cfg.extent,
+        if fused and kernels() is not None:
+            circles, boxes = _parked(cfg.circles, cfg.boxes, k)
+            kernels()[1](u.cpu().numpy(), ev.cpu().numpy(), cfg.circles, area, cfg.extent,
                          cfg.min_gap, circles, boxes)  # fmt: skip
             circles, boxes = torch.from_numpy(circles), torch.from_numpy(boxes)
         else:
@@ -276,11 +281,28 @@ class Obstacles:
         return self.first_hit(x0, y0, x1, y1) < 1
 
 
+def cut_chords(obstacles: Obstacles, x0, y0, x1, y1) -> tuple[Tensor, Tensor, Tensor]:
+    """Chords (x0, y0) -> (x1, y1) cut STOP_SHORT before their first hit: (x, y, kept), kept
+    the fraction of each chord travelled (1 where clear). An agent whose end point would be
+    closer than STOP_SHORT / 2 to an obstacle stays put instead: 1 mm along a grazing chord is
+    far less off the face, and a chord that stops just short of one ends on it once rounded
+    to float32. So every step starts at least that clear, where the hit test is unambiguous,
+    and an agent can leave any way it turns."""
+    t = obstacles.first_hit(x0, y0, x1, y1)
+    dx, dy = x1 - x0, y1 - y0
+    kept = (t - STOP_SHORT / torch.hypot(dx, dy).clamp(min=1e-12)).clamp(min=0)
+    kept = torch.where(t < 1, kept, 1.0)
+    x, y = torch.where(t < 1, x0 + kept * dx, x1), torch.where(t < 1, y0 + kept * dy, y1)
+    near = obstacles.clearance(x, y) < STOP_SHORT / 2
+    kept = torch.where(near, 0.0, kept)
+    return torch.where(near, x0, x), torch.where(near, y0, y), kept
+
+
 # ---------------------------------------------------------------------- the fused CPU step
 # The step's queries in torch cost ~40 kernels over (agent, slot, env) tensors (2.7 ms of a
 # 6.8 ms step at 4096 envs and 8 obstacles); one compiled loop over the environments does the
 # cut and the line of sight while each layout is in cache. Same formulas as first_hit, in
-# float64 (tests/test_world_obstacles.py compares the two).
+# float64 whatever the world's dtype (tests/test_world_obstacles.py compares the two).
 
 
 def _hit(x0, y0, dx, dy, circles, boxes, e):
@@ -290,7 +312,7 @@ def _hit(x0, y0, dx, dy, circles, boxes, e):
     lo_x, hi_x = min(x0, x0 + dx), max(x0, x0 + dx)
     lo_y, hi_y = min(y0, y0 + dy), max(y0, y0 + dy)
     for j in range(circles.shape[1]):
-        cx, cy, r = circles[0, j, e], circles[1, j, e], circles[2, j, e]
+        cx, cy, r = float(circles[0, j, e]), float(circles[1, j, e]), float(circles[2, j, e])
         if (cx + r < lo_x) | (cx - r > hi_x) | (cy + r < lo_y) | (cy - r > hi_y):
             continue
         ox, oy = x0 - cx, y0 - cy
@@ -302,7 +324,8 @@ def _hit(x0, y0, dx, dy, circles, boxes, e):
             if root <= 1 and (root >= 0 or c0 < 0):
                 t = min(t, max(root, 0.0))
     for j in range(boxes.shape[1]):
-        cx, cy, hx, hy = boxes[0, j, e], boxes[1, j, e], boxes[2, j, e], boxes[3, j, e]
+        cx, cy = float(boxes[0, j, e]), float(boxes[1, j, e])
+        hx, hy = float(boxes[2, j, e]), float(boxes[3, j, e])
         if (hx <= 0) | (cx + hx < lo_x) | (cx - hx > hi_x) | (cy + hy < lo_y) | (cy - hy > hi_y):
             continue
         ix = 1.0 / (dx if abs(dx) >= 1e-12 else 1e-12)
@@ -316,22 +339,48 @@ def _hit(x0, y0, dx, dy, circles, boxes, e):
     return t
 
 
-def _obstruct_kernel(pose, xy0, circles, boxes, collided, sight, blocked):
-    """Cut both agents' chords xy0 -> pose at their first hit (in place), flag collided
-    (2, N); where `sight`, flag blocked (N,) lines of sight between the cut positions."""
+def _near(x, y, margin, circles, boxes, e):
+    """Whether the point of environment e is closer than margin to an obstacle."""
+    for j in range(circles.shape[1]):
+        dx, dy = x - float(circles[0, j, e]), y - float(circles[1, j, e])
+        reach = float(circles[2, j, e]) + margin
+        if abs(dx) < reach and abs(dy) < reach and math.sqrt(dx * dx + dy * dy) < reach:
+            return True
+    for j in range(boxes.shape[1]):
+        qx = abs(x - float(boxes[0, j, e])) - float(boxes[2, j, e])
+        qy = abs(y - float(boxes[1, j, e])) - float(boxes[3, j, e])
+        if qx < margin and qy < margin:
+            ox, oy = max(qx, 0.0), max(qy, 0.0)
+            if math.sqrt(ox * ox + oy * oy) + min(max(qx, qy), 0.0) < margin:
+                return True
+    return False
+
+
+def _obstruct_kernel(pose, xy0, circles, boxes, collided, kept, sight, blocked):
+    """cut_chords on both agents' chords xy0 -> pose, in place; flags collided (2, N) and
+    writes the fraction kept (2, N); where `sight`, flags blocked (N,) lines of sight between
+    the positions reached."""
     for e in range(pose.shape[2]):
         for k in range(2):
-            x0, y0 = xy0[0, k, e], xy0[1, k, e]
-            dx, dy = pose[0, k, e] - x0, pose[1, k, e] - y0
+            x0, y0 = float(xy0[0, k, e]), float(xy0[1, k, e])
+            dx, dy = float(pose[0, k, e]) - x0, float(pose[1, k, e]) - y0
             t = _hit(x0, y0, dx, dy, circles, boxes, e)
-            collided[k, e] = t < 1
+            keep = 1.0
             if t < 1:
                 keep = max(t - STOP_SHORT / max(math.sqrt(dx * dx + dy * dy), 1e-12), 0.0)
-                pose[0, k, e] = x0 + keep * dx
-                pose[1, k, e] = y0 + keep * dy
+            if t < 1:
+                pose[0, k, e], pose[1, k, e] = x0 + keep * dx, y0 + keep * dy
+            # read back in the world's dtype: the position the next step starts at
+            x, y = float(pose[0, k, e]), float(pose[1, k, e])
+            if _near(x, y, STOP_SHORT / 2, circles, boxes, e):
+                keep = 0.0
+                pose[0, k, e], pose[1, k, e] = xy0[0, k, e], xy0[1, k, e]
+            collided[k, e] = keep < 1
+            kept[k, e] = keep
         if sight:
-            xp, yp = pose[0, 0, e], pose[1, 0, e]
-            blocked[e] = _hit(xp, yp, pose[0, 1, e] - xp, pose[1, 1, e] - yp, circles, boxes, e) < 1
+            xp, yp = float(pose[0, 0, e]), float(pose[1, 0, e])
+            ex, ey = float(pose[0, 1, e]) - xp, float(pose[1, 1, e]) - yp
+            blocked[e] = _hit(xp, yp, ex, ey, circles, boxes, e) < 1
 
 
 def _place(u, ev, n_circles, area, extent, gap, circles, boxes):
@@ -372,12 +421,16 @@ def _place(u, ev, n_circles, area, extent, gap, circles, boxes):
                     break
 
 
-try:
-    import numba
-
-    _opts = dict(cache=True, nogil=True, error_model="numpy")
-    _hit = numba.njit(inline="always", **_opts)(_hit)
-    obstruct_kernel = numba.njit(**_opts)(_obstruct_kernel)
-    place_kernel = numba.njit(**_opts)(_place)
-except ImportError:  # the torch paths serve
-    obstruct_kernel = place_kernel = None
+@functools.cache
+def kernels() -> tuple | None:
+    """(obstruct, place) compiled by numba on first use (cached on disk), or None without
+    numba: the world imports numba only where it has obstacles."""
+    try:
+        import numba
+    except ImportError:  # the torch paths serve
+        return None
+    opts = dict(cache=True, nogil=True, error_model="numpy")
+    global _hit, _near
+    _hit = numba.njit(inline="always", **opts)(_hit)
+    _near = numba.njit(inline="always", **opts)(_near)
+    return numba.njit(**opts)(_obstruct_kernel), numba.njit(**opts)(_place)
