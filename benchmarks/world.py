@@ -127,9 +127,9 @@ def obstacle_markdown(rows: list[dict], args) -> str:
         f"Machine: {machine()}; torch {torch.__version__}; load average at the start "
         f"{args.load[0]:.2f}. {args.envs} environments, the random evader, FOV sensing and the "
         f"Kalman filter, no privileged future; best of {args.repeats} bursts of about "
-        f"{args.seconds:g} s, all rows in one run. Obstacles block both agents' motion (each "
-        "step's chord is cut where it first enters one) and, with occlusion, the camera's line "
-        "of sight (learning.world.obstacles).",
+        f"{args.seconds:g} s, the rows interleaved burst by burst. Obstacles block both "
+        "agents' motion (each step's chord is cut where it first enters one) and, with "
+        "occlusion, the camera's line of sight (learning.world.obstacles).",
         "",
         "| obstacles | steps/s (best) | steps/s (median) | us per batched step | vs open field |",
         "|---|---|---|---|---|",
@@ -210,10 +210,20 @@ def main(argv=None) -> int:
     torch.set_num_threads(args.threads)
     args.load = os.getloadavg()
     if args.obstacles:
+        # rows interleaved burst by burst, best of each: the ratios are of one machine state
+        # (this host's rate drifts by up to 2x over minutes)
+        best: dict[str, dict] = {}
+        rates: dict[str, list] = {label: [] for label, _ in OBSTACLE_ROWS}
+        for _ in range(args.repeats):
+            for label, obstacles in OBSTACLE_ROWS:
+                row = measure("random", True, 0, args.envs, args.seconds, 1, obstacles=obstacles)
+                rates[label].append(row["steps_per_s"])
+                if label not in best or row["steps_per_s"] > best[label]["steps_per_s"]:
+                    best[label] = row
         rows = []
-        for label, obstacles in OBSTACLE_ROWS:
-            row = measure("random", True, 0, args.envs, args.seconds, args.repeats,
-                          obstacles=obstacles)  # fmt: skip
+        for label, _ in OBSTACLE_ROWS:
+            row = best[label]
+            row["steps_per_s_median"] = round(statistics.median(rates[label]))
             rows.append(row)
             ratio = row["steps_per_s"] / rows[0]["steps_per_s"]
             print(f"{label}: {row['steps_per_s']:.3g} steps/s ({ratio:.2f} of the open field)")

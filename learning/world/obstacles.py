@@ -305,16 +305,19 @@ def cut_chords(obstacles: Obstacles, x0, y0, x1, y1) -> tuple[Tensor, Tensor, Te
 # float64 whatever the world's dtype (tests/test_world_obstacles.py compares the two).
 
 
-def _hit(x0, y0, dx, dy, circles, boxes, e):
-    t = 1.0
+def _hit(x0, y0, dx, dy, circles, boxes, e, margin):
+    """(first_hit of one segment, whether any obstacle comes within margin of its bounding
+    box: where none does, its end point is margin clear of all)."""
+    t, close = 1.0, False
     a = max(dx * dx + dy * dy, 1e-12)
-    # the segment's bounding box: an obstacle whose own box misses it is skipped
-    lo_x, hi_x = min(x0, x0 + dx), max(x0, x0 + dx)
-    lo_y, hi_y = min(y0, y0 + dy), max(y0, y0 + dy)
+    # the segment's bounding box, grown by margin: an obstacle whose own box misses it is skipped
+    lo_x, hi_x = min(x0, x0 + dx) - margin, max(x0, x0 + dx) + margin
+    lo_y, hi_y = min(y0, y0 + dy) - margin, max(y0, y0 + dy) + margin
     for j in range(circles.shape[1]):
         cx, cy, r = float(circles[0, j, e]), float(circles[1, j, e]), float(circles[2, j, e])
         if (cx + r < lo_x) | (cx - r > hi_x) | (cy + r < lo_y) | (cy - r > hi_y):
             continue
+        close = True
         ox, oy = x0 - cx, y0 - cy
         b = ox * dx + oy * dy
         c0 = ox * ox + oy * oy - r * r
@@ -328,6 +331,7 @@ def _hit(x0, y0, dx, dy, circles, boxes, e):
         hx, hy = float(boxes[2, j, e]), float(boxes[3, j, e])
         if (hx <= 0) | (cx + hx < lo_x) | (cx - hx > hi_x) | (cy + hy < lo_y) | (cy - hy > hi_y):
             continue
+        close = True
         ix = 1.0 / (dx if abs(dx) >= 1e-12 else 1e-12)
         iy = 1.0 / (dy if abs(dy) >= 1e-12 else 1e-12)
         ax, bx = (cx - hx - x0) * ix, (cx + hx - x0) * ix
@@ -336,7 +340,7 @@ def _hit(x0, y0, dx, dy, circles, boxes, e):
         leave = min(max(ax, bx), max(ay, by))
         if enter <= leave and leave >= 0 and enter <= 1:
             t = min(t, max(enter, 0.0))
-    return t
+    return t, close
 
 
 def _near(x, y, margin, circles, boxes, e):
@@ -364,7 +368,7 @@ def _obstruct_kernel(pose, xy0, circles, boxes, collided, kept, sight, blocked):
         for k in range(2):
             x0, y0 = float(xy0[0, k, e]), float(xy0[1, k, e])
             dx, dy = float(pose[0, k, e]) - x0, float(pose[1, k, e]) - y0
-            t = _hit(x0, y0, dx, dy, circles, boxes, e)
+            t, close = _hit(x0, y0, dx, dy, circles, boxes, e, STOP_SHORT / 2)
             keep = 1.0
             if t < 1:
                 keep = max(t - STOP_SHORT / max(math.sqrt(dx * dx + dy * dy), 1e-12), 0.0)
@@ -372,7 +376,7 @@ def _obstruct_kernel(pose, xy0, circles, boxes, collided, kept, sight, blocked):
                 pose[0, k, e], pose[1, k, e] = x0 + keep * dx, y0 + keep * dy
             # read back in the world's dtype: the position the next step starts at
             x, y = float(pose[0, k, e]), float(pose[1, k, e])
-            if _near(x, y, STOP_SHORT / 2, circles, boxes, e):
+            if close and _near(x, y, STOP_SHORT / 2, circles, boxes, e):
                 keep = 0.0
                 pose[0, k, e], pose[1, k, e] = xy0[0, k, e], xy0[1, k, e]
             collided[k, e] = keep < 1
@@ -380,7 +384,7 @@ def _obstruct_kernel(pose, xy0, circles, boxes, collided, kept, sight, blocked):
         if sight:
             xp, yp = float(pose[0, 0, e]), float(pose[1, 0, e])
             ex, ey = float(pose[0, 1, e]) - xp, float(pose[1, 1, e]) - yp
-            blocked[e] = _hit(xp, yp, ex, ey, circles, boxes, e) < 1
+            blocked[e] = _hit(xp, yp, ex, ey, circles, boxes, e, 0.0)[0] < 1
 
 
 def _place(u, ev, n_circles, area, extent, gap, circles, boxes):
