@@ -279,3 +279,40 @@ def test_a_pursuer_grazing_a_wall_is_never_stuck_and_its_filter_sees_it_stop(fus
     assert bool((env.pose[0, 0] < 2.7).all() & (env.pose[0, 0] > 2.69).all())
     env.step(torch.tensor([[3.0, 0.0]]).expand(n, 2))
     assert float(env.u[0, 0].abs().max()) < 1e-3 and bool(env.collided[0].all())
+
+
+def test_evaluation_and_replay_play_on_a_named_layout(tmp_path):
+    """Evaluation's initial conditions are drawn clear of a named layout (unchanged without
+    one), its trajectories keep each episode's layout, and the replay draws it."""
+    from learning.eval.evaluate import evaluate
+    from learning.eval.replay import main as replay
+    from learning.world.env import spawn
+    from learning.world.episodes import initial_conditions
+
+    open_ics = initial_conditions(200, 0)
+    assert torch.equal(open_ics, spawn(WorldConfig(), 200, torch.Generator().manual_seed(0)))
+    world = WorldConfig(obstacles="pillars")
+    ics = initial_conditions(200, 0, world)
+    fixed = Obstacles(world.obstacles, 1, device="cpu", dtype=torch.float64, generator=None)
+    assert bool((fixed.clearance(ics[:, 0], ics[:, 1], envs=slice(0, 1)) >= 0.5).all())
+    assert bool((open_ics != ics).any(1).any())  # some were drawn again
+    ds = evaluate(["pure-pursuit"], ["random"], 20, 0, world=world, trajectories=True)
+    assert ds.obstacle_circles.shape == (20, 16, 3) and ds.obstacle_boxes.shape == (20, 0, 4)
+    out = tmp_path / "ep.png"
+    args = ["--pursuer", "pure-pursuit", "--evader", "random", "--ic", "1", "--ics", "20"]
+    assert replay([*args, "--world", "obstacles=pillars", "--out", str(out)]) == 0
+    assert out.stat().st_size > 10_000
+    import matplotlib.pyplot as plt
+    from matplotlib.patches import Circle
+
+    from learning.eval.replay import _frame, episode
+
+    ep = episode(ds, "pure-pursuit", "random", 1)
+    assert ep["circles"].shape == (16, 3) and ep["boxes"].shape == (0, 4)
+    fig, ax = plt.subplots()
+    _frame(ax, ep, 0)
+    drawn = [p for p in ax.patches if isinstance(p, Circle)]
+    assert sorted((p.center, p.radius) for p in drawn) == sorted(
+        ((float(x), float(y)), float(r)) for x, y, r in ep["circles"]
+    )
+    plt.close(fig)

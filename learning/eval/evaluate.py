@@ -190,6 +190,11 @@ def _add_trajectories(ds: xr.Dataset, runs, labels, world) -> xr.Dataset:
     ):
         if key in first:
             ds[key] = ((*tdims, *extra), _stack(runs, labels, key))
+    # every pairing plays the same layouts (one world seed, the same initial conditions)
+    if "obstacle_circles" in first:
+        ds["obstacle_circles"] = (("ic", "circle_slot", "circle_field"), first["obstacle_circles"])
+        ds["obstacle_boxes"] = (("ic", "box_slot", "box_field"), first["obstacle_boxes"])
+        ds = ds.assign_coords(circle_field=["x", "y", "r"], box_field=["x", "y", "hx", "hy"])
     return ds.assign_coords(state=["x", "y", "theta"], control=["v", "w"])
 
 

@@ -21,11 +21,14 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
-from matplotlib.patches import Ellipse, Wedge  # noqa: E402
+from matplotlib.patches import Circle, Ellipse, Rectangle, Wedge  # noqa: E402
 
 from core.atomic import save_figure
 from learning.cli import OneLineParser  # noqa: E402
 from learning.eval.evaluate import _param, evaluate  # noqa: E402
+from learning.world.env import WorldConfig  # noqa: E402
+from learning.world.obstacles import PARKED  # noqa: E402
+from learning.world.overrides import world_overrides  # noqa: E402
 
 PURSUER_C, EVADER_C, ESTIMATE_C, FUTURE_C = "tab:blue", "tab:red", "tab:purple", "tab:orange"
 
@@ -57,7 +60,18 @@ def episode(ds, pursuer: str, evader: str, ic: int) -> dict:
             ep[key] = sel[key].values[: n + 1]
     cfg = ds.attrs.get("sensing_config", "none")
     ep["fov"] = json.loads(cfg)["detector"]["fov"] if cfg != "none" else None
+    if "obstacle_circles" in sel:  # the episode's layout, empty slots left out
+        circles, boxes = sel.obstacle_circles.values, sel.obstacle_boxes.values
+        ep["circles"] = circles[circles[:, 0] < PARKED / 2]
+        ep["boxes"] = boxes[boxes[:, 0] < PARKED / 2]
     return ep
+
+
+def _obstacles(ax, ep):
+    for x, y, r in ep.get("circles", ()):
+        ax.add_patch(Circle((x, y), r, color="0.55", alpha=0.8, zorder=1))
+    for x, y, hx, hy in ep.get("boxes", ()):
+        ax.add_patch(Rectangle((x - hx, y - hy), 2 * hx, 2 * hy, color="0.55", alpha=0.8, zorder=1))
 
 
 def draw_snapshot(ax, ep, k, alpha=1.0, cone=3.0):
@@ -109,6 +123,7 @@ def draw_snapshot(ax, ep, k, alpha=1.0, cone=3.0):
 
 
 def _frame(ax, ep, upto):
+    _obstacles(ax, ep)
     ax.plot(
         ep["p"][: upto + 1, 0],
         ep["p"][: upto + 1, 1],
@@ -245,6 +260,13 @@ def main(argv=None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--every", type=float, default=2.0, help="PNG snapshot spacing [s]")
     ap.add_argument("--param", action="append", default=[], type=_param, metavar="NAME.KEY=VALUE")
+    ap.add_argument(
+        "--world",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a WorldConfig field, e.g. obstacles=pillars (VALUE read as JSON)",
+    )
     args = ap.parse_args(argv)
     params: dict[str, dict] = {}
     for name, key, value in args.param:
@@ -256,9 +278,9 @@ def main(argv=None) -> int:
             raise ValueError(f"--ic {args.ic} is outside [0, {args.ics - 1}] (--ics {args.ics})")
         if args.every <= 0:
             raise ValueError(f"--every {args.every} must be > 0")
-        ds = evaluate(
-            [args.pursuer], [args.evader], args.ics, args.seed, trajectories=True, params=params
-        )
+        world = WorldConfig(**world_overrides(args.world)) if args.world else None
+        ds = evaluate([args.pursuer], [args.evader], args.ics, args.seed, world=world,
+                      trajectories=True, params=params)  # fmt: skip
     except (ValueError, TypeError) as e:
         sys.stderr.write(f"{ap.prog}: error: {e}\n")
         return 2

@@ -10,12 +10,21 @@ import numpy as np
 import torch
 
 from learning.world.env import PursuitEvasionEnv, WorldConfig, spawn
+from learning.world.obstacles import Obstacles
 from learning.world.sensing import SensingConfig
 
 
 def initial_conditions(n: int = 500, seed: int = 0, world: WorldConfig | None = None):
-    """(n, 3) float64 relative initial states (px, py, theta_rel) drawn by the SPEC spawn."""
-    return spawn(world or WorldConfig(), n, torch.Generator().manual_seed(seed))
+    """(n, 3) float64 relative initial states (px, py, theta_rel) drawn by the SPEC spawn; in a
+    world with a named obstacle layout, those inside or near an obstacle are drawn again (a
+    random layout is drawn around each episode's spawns instead)."""
+    world = world or WorldConfig()
+    g = torch.Generator().manual_seed(seed)
+    layout = world.obstacles
+    if layout is None or layout.layout == "random":
+        return spawn(world, n, g)
+    fixed = Obstacles(layout, 1, device="cpu", dtype=torch.float64, generator=torch.Generator())
+    return fixed.resample_spawns(lambda k: spawn(world, k, g).T, n).T
 
 
 def run_episodes(
@@ -71,6 +80,9 @@ def run_episodes(
         "min_distance": min_d.cpu().numpy(),
     }
     if record:
+        if env.obstacles is not None:  # fixed through an episode: (ic, slot, field)
+            out["obstacle_circles"] = env.obstacles.circles.permute(2, 1, 0).float().cpu().numpy()
+            out["obstacle_boxes"] = env.obstacles.boxes.permute(2, 1, 0).float().cpu().numpy()
         nan = torch.full((n, 2), math.nan, device=env.device)
         for key in ("pursuer_control", "evader_control"):
             rec[key].append(nan)
