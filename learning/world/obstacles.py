@@ -195,8 +195,9 @@ class Obstacles:
         """k random layouts (circles (3, Kc, k), boxes (4, Kb, k)), each clear of the pursuer
         at the origin and of its evader at evader_xy (2, k). Every slot tries _TRIES
         candidates and keeps the first with room (bounding circles min_gap apart, spawns as
-        points); one loop over the environments (numba, on the CPU; fused=False: the same
-        placement in torch ops, ~12 us per layout at 512 a call against ~1 us)."""
+        points); one loop over the environments (numba, on the CPU: about 4 us a layout at
+        512 a call, the draws included; fused=False: the same placement in torch ops, 12 us
+        and more)."""
         cfg, k = self.config, evader_xy.shape[1]
         n_slots = cfg.circles + cfg.boxes
         u = torch.rand(n_slots, 4, _TRIES, k, generator=self.generator,
@@ -275,10 +276,6 @@ class Obstacles:
             hit = (enter <= leave) & (leave >= 0) & (enter <= 1) & (b[2] > 0)
             t = torch.minimum(t, torch.where(hit, enter.clamp(min=0), 1.0).amin(-2))
         return t
-
-    def blocked(self, x0: Tensor, y0: Tensor, x1: Tensor, y1: Tensor) -> Tensor:
-        """Whether each segment meets an obstacle (the line of sight between its ends)."""
-        return self.first_hit(x0, y0, x1, y1) < 1
 
 
 def cut_chords(obstacles: Obstacles, x0, y0, x1, y1) -> tuple[Tensor, Tensor, Tensor]:
