@@ -100,14 +100,14 @@ def measure(
 
 
 PURSUER_LABEL = {"random": "random commands"}
-#: the obstacle rows: (label, WorldConfig.obstacles), each against the open world with sensing
+#: the obstacle rows (WorldConfig.obstacles), each against the open world with sensing
 OBSTACLE_ROWS = (
-    ("open field", None),
-    ("random 4 circles + 4 boxes, occlusion", {"layout": "random"}),
-    ("random 4 circles + 4 boxes, no occlusion", {"layout": "random", "occlusion": False}),
-    ("random 4 circles + 4 boxes, density 0.2", {"layout": "random", "density": 0.2}),
-    ("pillars (16 circles), occlusion", {"layout": "pillars"}),
-    ("room (6 boxes), occlusion", {"layout": "room"}),
+    None,
+    {"layout": "random"},
+    {"layout": "random", "occlusion": False},
+    {"layout": "random", "density": 0.2},
+    {"layout": "pillars"},
+    {"layout": "room"},
 )
 
 
@@ -212,21 +212,19 @@ def main(argv=None) -> int:
     if args.obstacles:
         # rows interleaved burst by burst, best of each: the ratios are of one machine state
         # (this host's rate drifts by up to 2x over minutes)
-        best: dict[str, dict] = {}
-        rates: dict[str, list] = {label: [] for label, _ in OBSTACLE_ROWS}
+        best: list[dict | None] = [None] * len(OBSTACLE_ROWS)
+        rates: list[list] = [[] for _ in OBSTACLE_ROWS]
         for _ in range(args.repeats):
-            for label, obstacles in OBSTACLE_ROWS:
+            for i, obstacles in enumerate(OBSTACLE_ROWS):
                 row = measure("random", True, 0, args.envs, args.seconds, 1, obstacles=obstacles)
-                rates[label].append(row["steps_per_s"])
-                if label not in best or row["steps_per_s"] > best[label]["steps_per_s"]:
-                    best[label] = row
-        rows = []
-        for label, _ in OBSTACLE_ROWS:
-            row = best[label]
-            row["steps_per_s_median"] = round(statistics.median(rates[label]))
-            rows.append(row)
+                rates[i].append(row["steps_per_s"])
+                if best[i] is None or row["steps_per_s"] > best[i]["steps_per_s"]:
+                    best[i] = row
+        rows = best
+        for row, seen in zip(rows, rates, strict=True):
+            row["steps_per_s_median"] = round(statistics.median(seen))
             ratio = row["steps_per_s"] / rows[0]["steps_per_s"]
-            print(f"{label}: {row['steps_per_s']:.3g} steps/s ({ratio:.2f} of the open field)")
+            print(f"{row['obstacles']}: {row['steps_per_s']:.3g} steps/s ({ratio:.2f} of open)")
         write("world_obstacles", rows, obstacle_markdown(rows, args))
         return 0
     plan = [

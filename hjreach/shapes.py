@@ -295,13 +295,15 @@ def _parts(shapes, what) -> tuple[Shape, ...]:
 
 
 @dataclass(frozen=True)
-class Union(Shape):
-    """Inside any of the shapes: the min of their signed distances."""
+class _Combination(Shape):
+    """Union and Intersection: a reduction of the shapes' signed distances by `_reduce`."""
 
     shapes: tuple[Shape, ...]
+    _reduce = "minimum"  # the xp function
+    _join = " | "  # the short syntax's operator
 
     def __post_init__(self):
-        object.__setattr__(self, "shapes", _parts(self.shapes, "Union"))
+        object.__setattr__(self, "shapes", _parts(self.shapes, type(self).__name__))
 
     @property
     def dims(self):
@@ -312,46 +314,30 @@ class Union(Shape):
         return any(s.moving for s in self.shapes)
 
     def _sdf(self, cols, tau, xp):
+        reduce = getattr(xp, self._reduce)
         out = self.shapes[0]._sdf(cols, tau, xp)
         for s in self.shapes[1:]:
-            out = xp.minimum(out, s._sdf(cols, tau, xp))
+            out = reduce(out, s._sdf(cols, tau, xp))
         return out
 
     def to_config(self) -> dict:
-        return {"type": "Union", "shapes": [s.to_config() for s in self.shapes]}
+        return {"type": type(self).__name__, "shapes": [s.to_config() for s in self.shapes]}
 
     def spec(self, names) -> str:
-        return " | ".join(_operand(s, names) for s in self.shapes)
+        return self._join.join(_operand(s, names) for s in self.shapes)
 
 
 @dataclass(frozen=True)
-class Intersection(Shape):
+class Union(_Combination):
+    """Inside any of the shapes: the min of their signed distances."""
+
+
+@dataclass(frozen=True)
+class Intersection(_Combination):
     """Inside every one of the shapes: the max of their signed distances."""
 
-    shapes: tuple[Shape, ...]
-
-    def __post_init__(self):
-        object.__setattr__(self, "shapes", _parts(self.shapes, "Intersection"))
-
-    @property
-    def dims(self):
-        return tuple(sorted({d for s in self.shapes for d in s.reads}))
-
-    @property
-    def moving(self) -> bool:
-        return any(s.moving for s in self.shapes)
-
-    def _sdf(self, cols, tau, xp):
-        out = self.shapes[0]._sdf(cols, tau, xp)
-        for s in self.shapes[1:]:
-            out = xp.maximum(out, s._sdf(cols, tau, xp))
-        return out
-
-    def to_config(self) -> dict:
-        return {"type": "Intersection", "shapes": [s.to_config() for s in self.shapes]}
-
-    def spec(self, names) -> str:
-        return " & ".join(_operand(s, names) for s in self.shapes)
+    _reduce = "maximum"
+    _join = " & "
 
 
 @dataclass(frozen=True)
