@@ -136,3 +136,16 @@ def to_global(frame: Tensor, rel: Tensor) -> Tensor:
         ),
         -1,
     )
+
+
+def track_velocity(d: Tensor, theta: Tensor, limits: UnicycleLimits, dt: float) -> Tensor:
+    """The unicycle command that follows a planar velocity d (N, 2) from heading theta: turn
+    toward d's direction (reached within the step where the turn-rate bound allows), at d's
+    speed times the cosine of the arc's mid-heading error (the chord's progress along d), never
+    backwards. At rest (d = 0) it holds its heading."""
+    speed = torch.linalg.vector_norm(d, dim=-1)
+    moving = speed > 1e-6
+    err = wrap_angle(torch.atan2(d[:, 1], d[:, 0]) - theta)
+    w = torch.where(moving, err / dt, 0.0).clamp(limits.w[0], limits.w[1])
+    v = speed * torch.cos(err - 0.5 * dt * w).clamp(min=0.0)
+    return torch.stack((v.clamp(limits.v[0], limits.v[1]), w), -1)

@@ -4,6 +4,11 @@ the world's pursuer lags, lag_tau > 0), solved over the world's horizon T and ca
 hjreach (content-hashed; solved on first use, one to two minutes for the default 101 x 101 x 64
 grid on 2 cores), and kept in memory per process as a hjreach.policy.GamePolicy.
 
+A world with obstacles leaves the relative frame: on a named layout with a solved game
+(core.layouts.GAME_BOXES) the agents read the 5-D game around its obstacles instead,
+hjreach.PlanarPursuitGame in the episode frame with the layout's obstacles as reach-avoid sets
+(`layout=`); elsewhere `check_layout` says that no game is solved there.
+
 Used by the game evader (evaders.game), the game pursuer (learning.agents.game), the HJI oracle
 of evaluation and the studies' tube stage.
 """
@@ -16,7 +21,9 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 from torch import Tensor
 
+from core import layouts
 from core.checks import ConfigError, check_choice, check_int, check_number
+from core.layouts import GAME_BOXES
 from core.unicycle import UnicycleLimits
 
 ACCURACIES = ("low", "medium", "high", "very_high")
@@ -51,6 +58,13 @@ class GameSolveConfig:
     # where the local-local one already is (results/lagged_oracle). The agents keep
     # `dissipation`: on the local-local tube they capture less (results/lagged/local_local)
     lag_oracle_dissipation: str = "local_local"
+    # the 5-D game around a named layout's obstacles (hjreach.PlanarPursuitGame): points of
+    # (px, py, theta, ex, ey) over the layout's box (core.layouts.GAME_BOXES), 0.5 m and
+    # 0.39 rad on the room (6.25 M points: 3.4 min at very_high on 2 cores, 3.4 GB)
+    layout_shape: tuple[int, int, int, int, int] = (25, 25, 16, 25, 25)
+    # its policy reads the slices this far apart (the oracle reads every saved one): each slice
+    # costs the policy 6 arrays of the grid (the value and its gradient), 150 MB on the room
+    layout_policy_every: float = 1.0
 
     def oracle(self, lag_tau: float) -> GameSolveConfig:
         """The solve the HJI oracle of a world with this lag reads."""
@@ -78,6 +92,16 @@ class GameSolveConfig:
         for i, n in enumerate(lag_shape):
             check_int(c, f"lag_shape[{i}]", n, 7, 2001)
         object.__setattr__(self, "lag_shape", lag_shape)
+        layout_shape = tuple(self.layout_shape)
+        if len(layout_shape) != 5:
+            raise ConfigError(
+                f"{c}.layout_shape = {self.layout_shape!r} must be five integers "
+                "(px, py, theta, ex, ey)"
+            )
+        for i, n in enumerate(layout_shape):
+            check_int(c, f"layout_shape[{i}]", n, 7, 2001)
+        object.__setattr__(self, "layout_shape", layout_shape)
+        check_number(c, "layout_policy_every", self.layout_policy_every, 0.0, 1e4, lo_open=True)
         check_number(c, "lag_extent", self.lag_extent, 0.0, 1e4, lo_open=True)
         check_number(c, "extent", self.extent, 0.0, 1e4, lo_open=True)
         check_number(c, "save_every", self.save_every, 0.0, 1e4, lo_open=True)
@@ -131,7 +155,8 @@ def make_grid(game, config: GameSolveConfig):
 _SOLVED: dict[tuple, tuple] = {}  # in-process memo: (GamePolicy, cache key, solution)
 
 
-def _solved(pursuer, evader, capture_radius, horizon_s, config, progress, lag_tau) -> tuple:
+def _solved(pursuer, evader, capture_radius, horizon_s, config, progress, lag_tau,
+            layout=None) -> tuple:  # fmt: skip
     memo = (
         pursuer,
         evader,
@@ -139,27 +164,46 @@ def _solved(pursuer, evader, capture_radius, horizon_s, config, progress, lag_ta
         float(horizon_s),
         tuple(sorted(asdict(config).items())),
         float(lag_tau),
+        layout,
     )
     if memo not in _SOLVED:
         import hjreach
         from hjreach import store
         from hjreach.policy import GamePolicy
 
-        game = make_game(pursuer, evader, capture_radius, lag_tau)
-        grid = make_grid(game, config)
+        target = avoid = None
+        slices = None
+        if layout is not None:
+            if lag_tau > 0:
+                raise ConfigError(
+                    f"the game around the {layout!r} layout has an ideal pursuer: a lagged "
+                    "world (lag_tau > 0) has no game among obstacles"
+                )
+            game = make_layout_game(pursuer, evader, capture_radius)
+            grid = game.default_grid(config.layout_shape, *GAME_BOXES[layout])
+            target, avoid = layout_sets(game, layout)
+        else:
+            game = make_game(pursuer, evader, capture_radius, lag_tau)
+            grid = make_grid(game, config)
         times = np.linspace(0.0, horizon_s, max(1, round(horizon_s / config.save_every)) + 1)
+        if layout is not None:
+            every = max(1, round(config.layout_policy_every / config.save_every))
+            slices = sorted(set(range(0, len(times), every)) | {len(times) - 1})
         settings = hjreach.SolverSettings.with_accuracy(
             config.accuracy, dissipation=config.dissipation
         )
         ds, key, _ = store.cached_solve(
-            game, grid, times, settings=settings, directory=config.cache_dir, progress=progress
-        )
+            game, grid, times, target=target, settings=settings, directory=config.cache_dir,
+            progress=progress, avoid=avoid,
+        )  # fmt: skip
         policy = GamePolicy(
             ds,
             tie_tol=config.tie_tol,
             time_optimal=config.time_optimal,
             hold=config.hold or None,
-            backend=config.backend if lag_tau == 0 else "jax",  # the fused kernel is 3-D
+            # the fused kernel is the 3-D game's
+            backend=config.backend if lag_tau == 0 and layout is None else "jax",
+            slices=slices,
         )
         _SOLVED[memo] = (policy, key, ds)
     return _SOLVED[memo]
@@ -173,14 +217,64 @@ def game_policy(
     config: GameSolveConfig | None = None,
     progress: bool = True,
     lag_tau: float = 0.0,
+    layout: str | None = None,
 ):
     """(GamePolicy, cache key) for this game: from memory, else the disk cache, else solved.
-    lag_tau > 0: the 5-D lagged game, whose states carry the pursuer's velocity (v_p, w_p)."""
+    lag_tau > 0: the 5-D lagged game, whose states carry the pursuer's velocity (v_p, w_p).
+    layout: the 5-D game around that named layout's obstacles (see `game_layout`), whose
+    states are (px, py, theta, ex, ey) in the episode frame."""
     policy, key, _ = _solved(
         pursuer, evader, capture_radius, horizon_s, config or GameSolveConfig(), progress,
-        lag_tau,
+        lag_tau, layout,
     )  # fmt: skip
     return policy, key
+
+
+def game_layout(obstacles, who: str) -> str | None:
+    """The named layout whose game `who` plays in a world with `obstacles` (an ObstacleConfig,
+    a layout's name, or None: the open field, None back). A layout with no solved game is an
+    error: the open-field game would play as if its obstacles were not there."""
+    if obstacles is None:
+        return None
+    layout = obstacles if isinstance(obstacles, str) else obstacles.layout
+    if layout not in GAME_BOXES:
+        raise ConfigError(
+            f"{who}: no game is solved around the obstacles of the {layout!r} layout (solved: "
+            f"{', '.join(GAME_BOXES)}); the open-field game would play as if they were not there"
+        )
+    return layout
+
+
+def make_layout_game(pursuer: UnicycleLimits, evader: UnicycleLimits, capture_radius: float):
+    """The 5-D game of the world's bounds in a fixed frame; the evader moves at its top speed
+    in any direction (holonomic: what a unicycle evader of that speed can reach, and more)."""
+    from hjreach import PlanarPursuitGame
+
+    return PlanarPursuitGame(
+        pursuer_v_min=pursuer.v[0],
+        pursuer_v_max=pursuer.v[1],
+        pursuer_w_max=_symmetric_w("pursuer", pursuer),
+        evader_speed=max(abs(evader.v[0]), abs(evader.v[1])),
+        capture_radius=capture_radius,
+    )
+
+
+def layout_sets(game, layout: str) -> tuple:
+    """(target, avoid set) of the game around a layout: capture or the evader inside an
+    obstacle (a constraint of the maximiser is the minimiser's target), and the pursuer inside
+    one."""
+    return game.default_target() | layouts.shape(layout, (3, 4)), layouts.shape(layout, (0, 1))
+
+
+def in_layout_grid(state: Tensor, layout: str) -> Tensor:
+    """Whether both agents of 5-D states (N, 5) lie in the layout game's box."""
+    (x0, y0), (x1, y1) = GAME_BOXES[layout]
+    out = None
+    for i, j in ((0, 1), (3, 4)):
+        x, y = state[:, i], state[:, j]
+        inside = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+        out = inside if out is None else out & inside
+    return out
 
 
 def in_grid(rel: Tensor, extent: float) -> Tensor:

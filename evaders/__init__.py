@@ -12,6 +12,7 @@ from evaders.base import Evader, EvaderObs, PlannedEvader, ReactiveEvader, World
 from evaders.dubins import DubinsEvader
 from evaders.fov import FovEvader
 from evaders.game import GameEvader
+from evaders.hiding import HidingEvader
 from evaders.marl import MarlEvader
 from evaders.random import RandomEvader
 from evaders.registry import EVADERS, make, names, register
@@ -23,6 +24,7 @@ register("straight", StraightEvader)
 register("fov-evader", FovEvader)
 register("marl", MarlEvader)
 register("game", GameEvader)
+register("hiding", HidingEvader)
 
 __all__ = [
     "EVADERS",
@@ -31,6 +33,7 @@ __all__ = [
     "EvaderObs",
     "FovEvader",
     "GameEvader",
+    "HidingEvader",
     "MarlEvader",
     "PlannedEvader",
     "RandomEvader",

@@ -30,6 +30,7 @@ from torch import Tensor
 
 from core.unicycle import EVADER_LIMITS, PURSUER_LIMITS, UnicycleLimits, arc_step
 from core.unicycle import relative_state as _relative_state
+from evaders.steer import steer_clear, steer_plan
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,9 @@ class WorldSpec:
     seed: int = 0
     capture_radius: float = 0.8
     lag_tau: float = 0.0  # [s] the pursuer's velocity lag (the game evader then plays 5-D)
+    # the world's obstacles (learning.world.obstacles.Obstacles: its config and the layouts
+    # of every environment, kept current across resets), None in the open field
+    obstacles: object | None = None
 
     @property
     def horizon_s(self) -> float:
@@ -142,6 +146,8 @@ class Evader(ABC):
     #: True when the evader's commands depend on the pursuer (its future is then a rollout with
     #: the pursuer held still, and the clairvoyant oracle does not apply to it).
     reactive: bool = False
+    #: turn away from the world's obstacles (evaders.steer; nothing changes in the open field)
+    steer: bool = False
 
     spec: WorldSpec
 
@@ -160,6 +166,18 @@ class Evader(ABC):
 
     def _ids(self, ids: Tensor | None) -> Tensor:
         return as_indices(ids, self.spec.num_envs, self.spec.device)
+
+    def _steered(self, obs: EvaderObs, u: Tensor) -> Tensor:
+        """This step's commands (N, 2), steered clear of the obstacles where `steer` is on."""
+        if not self.steer or self.spec.obstacles is None:
+            return u
+        return steer_clear(self.spec.obstacles, obs.evader, u, self.spec.limits, obs.dt)
+
+    def _steered_plan(self, obs: EvaderObs, plan: Tensor) -> Tensor:
+        """A drawn plan (N, n, 2) as the steered evader will fly it."""
+        if not self.steer or self.spec.obstacles is None:
+            return plan
+        return steer_plan(self.spec.obstacles, obs.evader, plan, self.spec.limits, obs.dt)
 
 
 class PlannedEvader(Evader):
@@ -202,7 +220,7 @@ class PlannedEvader(Evader):
     def act(self, obs: EvaderObs) -> Tensor:
         col = self.tick % self.length
         self.tick += 1
-        return self.ring[col].T
+        return self._steered(obs, self.ring[col].T)
 
     def plan(self, obs: EvaderObs, n: int) -> Tensor:
         if n > self.spec.plan_steps:
@@ -210,7 +228,7 @@ class PlannedEvader(Evader):
                 f"plan of {n} steps asked, but bound for plan_steps = {self.spec.plan_steps}"
             )
         cols = torch.arange(self.tick, self.tick + n, device=self.ring.device) % self.length
-        return self.ring.index_select(0, cols).permute(2, 0, 1)
+        return self._steered_plan(obs, self.ring.index_select(0, cols).permute(2, 0, 1))
 
 
 class ReactiveEvader(Evader):

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from core.checks import ConfigError, check_interval, check_number
+from core.checks import ConfigError, check_bool, check_interval, check_number
 from evaders.base import PlannedEvader
 
 
@@ -23,6 +23,7 @@ class DubinsEvaderConfig:
     forward_s: tuple[float, float] = (2.0, 4.0)
     turn_s: tuple[float, float] = (0.6, 1.4)
     p_opposite: float = 0.7
+    steer: bool = True  # turn away from obstacles ahead (evaders.steer; no-op in the open field)
 
     def __post_init__(self) -> None:
         c = "DubinsEvaderConfig"
@@ -31,6 +32,7 @@ class DubinsEvaderConfig:
         )
         object.__setattr__(self, "turn_s", check_interval(c, "turn_s", self.turn_s, 0, 1e6))
         check_number(c, "p_opposite", self.p_opposite, 0.0, 1.0)
+        check_bool(c, "steer", self.steer)
         if self.forward_s[0] + self.turn_s[0] <= 0:
             raise ConfigError(
                 f"{c}.forward_s[0] + turn_s[0] = 0: the shortest straight-and-turn cycle must last "
@@ -41,6 +43,7 @@ class DubinsEvaderConfig:
 class DubinsEvader(PlannedEvader):
     def __init__(self, **params):
         self.config = DubinsEvaderConfig(**params)
+        self.steer = self.config.steer
 
     def sample_plan(self, k: int, length: int) -> Tensor:
         cfg, spec, g = self.config, self.spec, self.generator

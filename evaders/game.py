@@ -17,6 +17,11 @@ Fallback off the grid: where |px| or |py| exceeds the grid's extent the tube say
 useful (hjreach projects onto the box), so the evader flees radially at full speed, which is
 what the game prescribes far away. `in_grid` exposes the test.
 
+Among obstacles (WorldSpec.obstacles) the evader plays the 5-D game around a named layout's
+obstacles (core.value_tube.game_layout; binding fails on layouts with no solved game), whose
+evader is holonomic: it follows the game's velocity as a unicycle can
+(core.unicycle.track_velocity); off that game's grid it flees.
+
 The game evader is reactive; its privileged future is the documented rollout of this policy with
 the pursuer held still.
 """
@@ -26,8 +31,8 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-from core.unicycle import UnicycleLimits, wrap_angle
-from core.value_tube import GameSolveConfig, game_policy, in_grid
+from core.unicycle import UnicycleLimits, track_velocity, wrap_angle
+from core.value_tube import GameSolveConfig, game_layout, game_policy, in_grid, in_layout_grid
 from evaders.base import EvaderObs, ReactiveEvader, WorldSpec
 
 
@@ -46,6 +51,8 @@ class GameEvader(ReactiveEvader):
     def bind(self, spec: WorldSpec) -> None:
         super().bind(spec)
         self.lagged = spec.lag_tau > 0
+        obstacles = None if spec.obstacles is None else spec.obstacles.config
+        self.layout = game_layout(obstacles, "GameEvader")
         self.hj, self.key = game_policy(
             spec.pursuer_limits,
             spec.limits,
@@ -54,6 +61,7 @@ class GameEvader(ReactiveEvader):
             self.solve_config,
             self.progress,
             spec.lag_tau,
+            self.layout,
         )
         self.extent = self.solve_config.extent_for(spec.lag_tau)
 
@@ -80,4 +88,10 @@ class GameEvader(ReactiveEvader):
         return torch.where(inside, u, flee_radially(rel, self.spec.limits, dt))
 
     def policy(self, obs: EvaderObs) -> Tensor:
+        if self.layout is not None:
+            x = torch.cat((obs.pursuer, obs.evader[:, :2]), -1)
+            d = self.hj.evader(x, obs.time_to_go.clamp(min=0.0)).to(x.dtype)
+            u = track_velocity(d, obs.evader[:, 2], self.spec.limits, obs.dt)
+            inside = in_layout_grid(x, self.layout).unsqueeze(-1)
+            return torch.where(inside, u, flee_radially(obs.rel_evader, self.spec.limits, obs.dt))
         return self.policy_fn(obs.rel_evader, obs.time_to_go, obs.dt, obs.pursuer_velocity)

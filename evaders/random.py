@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from core.checks import ConfigError, check_choice, check_interval
+from core.checks import ConfigError, check_bool, check_choice, check_interval
 from evaders.base import Evader, EvaderObs, SamplePool, WorldSpec
 
 
@@ -23,12 +23,14 @@ class RandomEvaderConfig:
     duration_s: tuple[float, float] = (1.0, 3.0)
     primitives: str = "release"  # "release": v in {0, v/3, v/2, v, v, v, v}; "paper": 5 x 5 grid
     hold: str = "episode"  # "episode": drawn per env and episode; "shared": once for all (release)
+    steer: bool = True  # turn away from obstacles ahead (evaders.steer; no-op in the open field)
 
     def __post_init__(self) -> None:
         d = check_interval("RandomEvaderConfig", "duration_s", self.duration_s, 1e-6, 1e6)
         object.__setattr__(self, "duration_s", d)
         check_choice("RandomEvaderConfig", "primitives", self.primitives, ("release", "paper"))
         check_choice("RandomEvaderConfig", "hold", self.hold, ("episode", "shared"))
+        check_bool("RandomEvaderConfig", "steer", self.steer)
 
 
 def primitive_sets(kind: str, v: tuple[float, float], w: tuple[float, float]):
@@ -56,6 +58,7 @@ class RandomEvader(Evader):
 
     def __init__(self, **params):
         self.config = RandomEvaderConfig(**params)
+        self.steer = self.config.steer
 
     def bind(self, spec: WorldSpec) -> None:
         super().bind(spec)
@@ -128,7 +131,7 @@ class RandomEvader(Evader):
         torch.gather(self.w_table, 0, seg, out=col[1:2])
         self.age.add_(1)
         self.tick += 1
-        return now.T
+        return self._steered(obs, now.T)
 
     def plan(self, obs: EvaderObs, n: int) -> Tensor:
         if n > self.width:
@@ -136,4 +139,4 @@ class RandomEvader(Evader):
                 f"plan of {n} steps asked, but bound for plan_steps = {self.spec.plan_steps}"
             )
         cols = torch.arange(self.tick, self.tick + n, device=self.window.device) % self.width
-        return self.window.index_select(0, cols).permute(2, 0, 1)
+        return self._steered_plan(obs, self.window.index_select(0, cols).permute(2, 0, 1))

@@ -14,6 +14,7 @@ from hjreach.shapes import (  # noqa: E402
     Intersection,
     Moving,
     Polygon,
+    Proximity,
     Rectangle,
     Union,
 )
@@ -28,6 +29,7 @@ from hjreach.systems import (  # noqa: E402
     DubinsCar,
     HolonomicGame,
     LaggedUnicycleGame,
+    PlanarPursuitGame,
     RelativeUnicycleGame,
 )
 from hjreach.systems.lagged_unicycle import LEGGED_TAU  # noqa: E402
@@ -48,7 +50,9 @@ __all__ = [
     "LEGGED_TAU",
     "LaggedUnicycleGame",
     "Moving",
+    "PlanarPursuitGame",
     "Polygon",
+    "Proximity",
     "Rectangle",
     "RelativeUnicycleGame",
     "Union",

@@ -48,6 +48,10 @@ class GamePolicy:
     `RelativeUnicycleGame`, about 3x faster on a CPU; needs numba) or "auto" (default: fused
     where it applies, else jax). The two agree to float32 round-off (tests/test_hj_policy.py).
     Inside jax.jit or vmap (traced inputs) the JAX path is taken whatever the backend.
+
+    `slices` (indices into time_to_go, the first and last included; default all): the slices
+    the controls and `value` read, to bound memory where the grid is large (the value and its
+    gradient, n + 1 arrays of the grid per slice); `time_to_capture` reads every slice.
     """
 
     def __init__(
@@ -58,6 +62,7 @@ class GamePolicy:
         hold: float | None = None,
         fast: bool = True,
         backend: str = "auto",
+        slices=None,
     ):
         config = json.loads(solution.attrs["config"])
         self.game = system_from_config(config["game"])
@@ -68,11 +73,17 @@ class GamePolicy:
             raise ValueError(f"hold must be None or > 0 seconds, got {hold}")
         self.hold = hold
         self.fast = bool(fast)
+        ttr = time_to_reach(solution).values
+        if slices is not None:
+            slices = sorted({int(i) for i in slices})
+            last = solution.sizes["time_to_go"] - 1
+            if slices[0] != 0 or slices[-1] != last:
+                raise ValueError(f"slices must include the first (0) and the last ({last})")
+            solution = solution.isel(time_to_go=slices)
         self.times = jnp.asarray(solution["time_to_go"].values, jnp.float32)
         self.horizon = float(self.times[-1])
         self.values = jnp.asarray(solution["value"].values, jnp.float32)
         self.gradients = jax.vmap(self.grid.central_gradient)(self.values)
-        ttr = time_to_reach(solution).values
         # Interpolating +inf would poison neighbours; a finite stand-in past the horizon maps back.
         self._ttr_table = jnp.asarray(np.where(np.isfinite(ttr), ttr, 2 * self.horizon))
         self._controls = jax.jit(self._controls_impl, static_argnames="only")

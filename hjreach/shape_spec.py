@@ -11,6 +11,7 @@ Axes are named by the system's state names; numbers may be written with pi and +
     moving(A, t=[0, 5], x=[0, 2])          A translated along x by 0 at time-to-go 0 and by 2
                                            at 5 s, linearly between (held beyond)
     grown(A, by=0.1)                       A grown by a margin (a negative one shrinks it)
+    near(px=ex, py=ey, r=0.8)              the point (px, py) within r of the point (ex, ey)
 
 A file (.json or .toml) holds many shapes, their union: a JSON list, or a "shapes" list in
 either format, each entry a string in this syntax or a shape's config (its "type" and fields).
@@ -32,6 +33,7 @@ from hjreach.shapes import (
     Intersection,
     Moving,
     Polygon,
+    Proximity,
     Rectangle,
     Shape,
     Union,
@@ -111,6 +113,7 @@ def _shape(node, names) -> Shape:
         "polygon": _polygon,
         "moving": _moving,
         "grown": _grown,
+        "near": _near,
     }
     if kind in ("union", "intersection"):
         _no_keywords(node, kind)
@@ -201,6 +204,22 @@ def _polygon(node, names):
     if len(xs) != len(ys):
         raise _Bad(f"polygon: {len(xs)} {names[a]} values but {len(ys)} {names[b]} values")
     return Polygon(tuple(zip(xs, ys, strict=True)), (a, b))
+
+
+def _near(node, names):
+    """near(px=ex, py=ey, r=0.8): the axes px, py of one point within r of ex, ey of another."""
+    axes, other = _keywords(node, names, ("r",))
+    if "r" not in other:
+        raise _Bad("near needs its radius r=")
+    second = []
+    for d, v in axes.items():
+        if not (isinstance(v, ast.Name) and v.id in names):
+            raise _Bad(
+                f"near: {names[d]}= must name another axis ({', '.join(names)}), got "
+                f"{ast.unparse(v)!r}"
+            )
+        second.append(names.index(v.id))
+    return Proximity(tuple(axes), tuple(second), _num(other["r"], "near r"))
 
 
 def _moving(node, names):

@@ -174,6 +174,55 @@ class Rectangle(Shape):
 
 
 @dataclass(frozen=True)
+class Proximity(Shape):
+    """States where two points are within `radius` of each other: |x[first] - x[second]| <=
+    radius, the capture set of a game played in a fixed frame (both agents' positions in the
+    state, hjreach.PlanarPursuitGame). Its value |a - b| - radius is sqrt(2) times the exact
+    signed distance in the joint space of both points: the sign, and a gradient of constant
+    norm."""
+
+    first: tuple[int, ...]
+    second: tuple[int, ...]
+    radius: float
+
+    def __post_init__(self):
+        first, second = _dims(self.first, "Proximity"), _dims(self.second, "Proximity")
+        if len(first) != len(second) or set(first) & set(second):
+            raise ValueError(
+                f"Proximity: first {first} and second {second} need the same length and no "
+                "common dim"
+            )
+        if not self.radius > 0:
+            raise ValueError(f"Proximity: radius must be > 0, got {self.radius}")
+        object.__setattr__(self, "first", first)
+        object.__setattr__(self, "second", second)
+        object.__setattr__(self, "radius", float(self.radius))
+
+    @property
+    def dims(self):
+        return tuple(sorted(self.first + self.second))
+
+    def _sdf(self, cols, tau, xp):
+        sq = sum((cols[a] - cols[b]) ** 2 for a, b in zip(self.first, self.second, strict=True))
+        return xp.sqrt(sq) - self.radius
+
+    def to_config(self) -> dict:
+        return {
+            "type": "Proximity",
+            "first": [int(d) for d in self.first],
+            "second": [int(d) for d in self.second],
+            "radius": float(self.radius),
+        }
+
+    def spec(self, names) -> str:
+        pairs = ", ".join(
+            f"{_axis(names, a)}={_axis(names, b)}"
+            for a, b in zip(self.first, self.second, strict=True)
+        )
+        return f"near({pairs}, r={_num(self.radius)})"
+
+
+@dataclass(frozen=True)
 class HalfPlane(Shape):
     """The half-space normal . x[dims] <= offset (a half-plane over two axes)."""
 
@@ -486,6 +535,7 @@ SHAPES = {
         Rectangle,
         HalfPlane,
         Polygon,
+        Proximity,
         Union,
         Intersection,
         Complement,

@@ -3,6 +3,13 @@
 from hjreach.systems.dubins_car import DubinsCar
 from hjreach.systems.holonomic import HolonomicGame
 from hjreach.systems.lagged_unicycle import LaggedUnicycleGame
+from hjreach.systems.planar_pursuit import PlanarPursuitGame
 from hjreach.systems.relative_unicycle import RelativeUnicycleGame
 
-__all__ = ["DubinsCar", "HolonomicGame", "LaggedUnicycleGame", "RelativeUnicycleGame"]
+__all__ = [
+    "DubinsCar",
+    "HolonomicGame",
+    "LaggedUnicycleGame",
+    "PlanarPursuitGame",
+    "RelativeUnicycleGame",
+]

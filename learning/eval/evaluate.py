@@ -25,7 +25,7 @@ import xarray as xr
 import evaders as evaders_pkg
 from core.atomic import replacing
 from core.checks import ConfigError
-from core.value_tube import GameSolveConfig, game_policy, in_grid
+from core.value_tube import GameSolveConfig, game_layout, game_policy, in_grid, in_layout_grid
 from learning import agents
 from learning.cli import OneLineParser
 from learning.eval.clairvoyant import ClairvoyantSolver
@@ -201,13 +201,18 @@ def _add_trajectories(ds: xr.Dataset, runs, labels, world) -> xr.Dataset:
 def _add_hji(ds, ics, world, game_params):
     solve = {k: v for k, v in game_params.items() if k in GameSolveConfig.__dataclass_fields__}
     config = GameSolveConfig(**solve).oracle(world.lag_tau)
+    layout = game_layout(world.obstacles, "the HJI oracle")
     policy, key = game_policy(
         world.pursuer, world.evader, world.capture_radius, world.horizon_s, config,
-        progress=False, lag_tau=world.lag_tau,
+        progress=False, lag_tau=world.lag_tau, layout=layout,
     )  # fmt: skip
     x = ics.to(torch.float32)
-    # a lagged pursuer starts every episode at rest: the 5-D game's state adds (v_p, w_p) = 0
-    state = torch.cat((x, torch.zeros(len(x), 2)), -1) if world.lag_tau > 0 else x
+    if layout is not None:  # the 5-D game's state: the pursuer at the origin facing +x
+        state = torch.cat((torch.zeros(len(x), 3), x[:, :2]), -1)
+        inside = in_layout_grid(state, layout)
+    else:  # a lagged pursuer starts every episode at rest: the 5-D game's (v_p, w_p) = 0
+        state = torch.cat((x, torch.zeros(len(x), 2)), -1) if world.lag_tau > 0 else x
+        inside = in_grid(x, config.extent_for(world.lag_tau))
     t = policy.time_to_capture(state).double().numpy()
     ds["hji_time"] = (
         "ic",
@@ -219,7 +224,7 @@ def _add_hji(ds, ics, world, game_params):
             "value_key": key,
         },
     )
-    ds["hji_in_grid"] = ("ic", in_grid(x, config.extent_for(world.lag_tau)).numpy())
+    ds["hji_in_grid"] = ("ic", inside.numpy())
     ds["ratio_to_hji"] = ds.time_to_capture / ds.hji_time
     return ds
 

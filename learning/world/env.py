@@ -146,13 +146,17 @@ class Observation:
     current frame (pursuer held still), or None; estimate / var / detected: the Kalman mean
     (N, 3), the covariance diagonal (N, 3) and this step's detection flags, or None without
     sensing; velocity: the pursuer's own current [v, w] (N, 2) (its lagged velocity where the
-    world has a lag); cov: the full (N, 3, 3) covariance, built on access.
+    world has a lag); pose: the pursuer's own pose [x, y, theta] (N, 3) in the episode frame
+    (its odometry: where it started is the origin, facing +x), which a game played around
+    fixed obstacles reads; cov: the full (N, 3, 3) covariance, built on access.
     """
 
-    __slots__ = ("rel", "step", "time_to_go", "future", "estimate", "var", "detected", "velocity")
+    __slots__ = ("rel", "step", "time_to_go", "future", "estimate", "var", "detected", "velocity",
+                 "pose")  # fmt: skip
 
     def __init__(self, rel, step, time_to_go, future=None, estimate=None, var=None, detected=None,
-                 velocity=None):  # fmt: skip
+                 velocity=None, pose=None):  # fmt: skip
+        self.pose = pose
         self.velocity = velocity
         self.rel = rel
         self.step = step
@@ -197,6 +201,10 @@ class PursuitEvasionEnv:
         spawn_seed, evader_seed, sensing_seed, obstacle_seed = child_seeds(cfg.seed, 4)
         self.generator = torch.Generator(device=self.device).manual_seed(spawn_seed)
 
+        self.obstacles = None
+        if cfg.obstacles is not None:  # before the evader, which may steer around them
+            g = torch.Generator(device=self.device).manual_seed(obstacle_seed)
+            self.obstacles = Obstacles(cfg.obstacles, n, generator=g, **kw)
         self.evader = (
             evaders_pkg.make(evader, **evader_params) if isinstance(evader, str) else evader
         )
@@ -214,6 +222,7 @@ class PursuitEvasionEnv:
                 seed=evader_seed,
                 capture_radius=cfg.capture_radius,
                 lag_tau=cfg.lag_tau,
+                obstacles=self.obstacles,
             )
         )
 
@@ -253,10 +262,7 @@ class PursuitEvasionEnv:
         # called with the ids of finished environments just before an automatic reset
         # replaces their state (the Gymnasium adapter reads their final observation there)
         self.before_reset = None
-        self.obstacles = None
         if cfg.obstacles is not None:
-            g = torch.Generator(device=self.device).manual_seed(obstacle_seed)
-            self.obstacles = Obstacles(cfg.obstacles, n, generator=g, **kw)
             self._xy0 = torch.zeros(2, 2, n, **kw)  # the poses' (x, y) before a step's motion
             self.collided = torch.zeros(2, n, dtype=torch.bool, device=self.device)
             self.collisions = torch.zeros(2, n, dtype=torch.long, device=self.device)
@@ -322,8 +328,9 @@ class PursuitEvasionEnv:
     def observation(self) -> Observation:
         if self.sensing is None:
             return Observation(
-                self.rel, self.step_count, self._ttg, self.future, velocity=self.pursuer_velocity
-            )
+                self.rel, self.step_count, self._ttg, self.future,
+                velocity=self.pursuer_velocity, pose=self.pursuer_state,
+            )  # fmt: skip
         return Observation(
             self.rel,
             self.step_count,
@@ -333,6 +340,7 @@ class PursuitEvasionEnv:
             self.kf.var,
             self.detector.visible,
             self.pursuer_velocity,
+            self.pursuer_state,
         )
 
     # ------------------------------------------------------------------ reset

@@ -18,9 +18,7 @@ Layouts (ObstacleConfig.layout):
 - "random": `circles` + `boxes` obstacles, centres uniform in the arena [-extent, extent]^2,
   sized so that they cover about `density` of it, each `min_gap` clear of the others and of
   both spawn points (a slot with no room after 16 tries stays empty);
-- "pillars": 16 pillars of radius 0.5 m on a 3 m lattice (+-1.5, +-4.5 m);
-- "corridor": two walls 4 m apart along x;
-- "room": a 12 x 12 m room with two interior walls.
+- the named layouts of core.layouts: "pillars", "corridor" and "room".
 On the named layouts the evader's spawns are redrawn until they are `min_gap` clear.
 """
 
@@ -35,8 +33,9 @@ import torch
 from torch import Tensor
 
 from core.checks import ConfigError, check_choice, check_int, check_number
+from core.layouts import NAMED, named
 
-LAYOUTS = ("random", "pillars", "corridor", "room")
+LAYOUTS = ("random", *NAMED)
 #: where an empty slot is parked: far outside any arena, so no segment or point meets it
 PARKED = 1e6
 #: how far short of an obstacle a blocked motion stops [m]
@@ -83,21 +82,6 @@ class ObstacleConfig:
             f"{owner} = {value!r} must be a layout name ({', '.join(LAYOUTS)}), a dict of "
             "ObstacleConfig fields or null"
         )
-
-
-def _named(layout: str) -> tuple[list, list]:
-    """(circles [cx, cy, r], boxes [cx, cy, hx, hy]) of a named layout."""
-    if layout == "pillars":
-        at = (-4.5, -1.5, 1.5, 4.5)
-        return [[x, y, 0.5] for x in at for y in at], []
-    if layout == "corridor":
-        return [], [[0.0, 2.2, 12.0, 0.2], [0.0, -2.2, 12.0, 0.2]]
-    if layout == "room":
-        walls = [[0.0, 6.2, 6.4, 0.2], [0.0, -6.2, 6.4, 0.2], [6.2, 0.0, 0.2, 6.4],
-                 [-6.2, 0.0, 0.2, 6.4]]  # fmt: skip
-        inner = [[3.0, -1.0, 0.3, 1.5], [-2.5, 2.5, 1.5, 0.3]]
-        return [], walls + inner
-    raise ValueError(layout)
 
 
 def _parked(kc: int, kb: int, k: int) -> tuple[np.ndarray, np.ndarray]:
@@ -164,7 +148,7 @@ class Obstacles:
             kc, kb = config.circles, config.boxes
             self._fixed = None
         else:
-            circles, boxes = _named(config.layout)
+            circles, boxes = named(config.layout)
             kc, kb = len(circles), len(boxes)
             self._fixed = (
                 torch.tensor(circles, **kw).T.reshape(3, kc, 1) if kc else None,
@@ -246,14 +230,16 @@ class Obstacles:
             out = torch.minimum(out, d.amin(-2))
         return out
 
-    def first_hit(self, x0: Tensor, y0: Tensor, x1: Tensor, y1: Tensor) -> Tensor:
+    def first_hit(self, x0: Tensor, y0: Tensor, x1: Tensor, y1: Tensor, envs=None) -> Tensor:
         """Fraction t in [0, 1] of each segment (x0, y0) -> (x1, y1), shaped (..., N), before
-        it first enters an obstacle of its environment (1: clear all the way)."""
+        it first enters an obstacle of its environment (1: clear all the way); envs (an index
+        tensor or slice) selects the environments the N segments belong to."""
         x0, y0 = x0.unsqueeze(-2), y0.unsqueeze(-2)
         dx, dy = x1.unsqueeze(-2) - x0, y1.unsqueeze(-2) - y0
         t = torch.ones(torch.broadcast_shapes(x0.shape[:-2] + x0.shape[-1:]),
                        device=x0.device, dtype=x0.dtype)  # fmt: skip
-        c, b = self.circles, self.boxes
+        c = self.circles if envs is None else self.circles[:, :, envs]
+        b = self.boxes if envs is None else self.boxes[:, :, envs]
         if c.shape[1]:
             # |p0 + t d - c|^2 = r^2: a t^2 + 2 b t + c0 = 0, entering at the smaller root
             ox, oy = x0 - c[0], y0 - c[1]

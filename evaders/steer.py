@@ -1,0 +1,62 @@
+"""Steering clear of obstacles: a scripted evader's command, turned away from what lies ahead.
+
+The scripted evaders (random, Dubins) draw their commands without looking at the world; among
+obstacles they would grind against the first wall they meet. `steer_clear` keeps the commanded
+turn while the ray ahead (the heading after this step's turn, `lookahead` seconds at full
+speed) is clear, and otherwise takes, of `turns` evenly spaced turn rates, the one whose ray
+runs clear the longest (ties: the one nearest the command; the command itself counts), at the
+commanded speed times the share of that ray that is clear (where no way is clear it slows
+down and turns on the spot). The
+obstacles are the world's (learning.world.obstacles.Obstacles, read through its `first_hit`),
+so the filter depends on the evader's own state alone: its plan (the privileged future) is the
+filtered rollout of the drawn commands, exact whatever the pursuer does while the evader
+touches no obstacle (the rollout does not stop at one, as the world does).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+from core.unicycle import UnicycleLimits, arc_step
+
+LOOKAHEAD_S = 1.0  # [s] the ray ahead spans this long at full speed (2.5 m for the SPEC evader)
+TURNS = 9
+
+
+def steer_clear(obstacles, state: Tensor, u: Tensor, limits: UnicycleLimits, dt: float,
+                lookahead: float = LOOKAHEAD_S, turns: int = TURNS) -> Tensor:  # fmt: skip
+    """The commands u (N, 2) of evaders at states (N, 3), turned where the ray ahead is blocked.
+    Only the blocked rays' environments try the other turns (few of them, most steps)."""
+    reach = limits.v_max * lookahead
+    x, y, w = state[:, 0], state[:, 1], u[:, 1]
+    heading = state[:, 2] + w * dt
+    ahead = obstacles.first_hit(
+        x, y, x + reach * torch.cos(heading), y + reach * torch.sin(heading)
+    )
+    blocked = (ahead < 1.0).nonzero().squeeze(1)
+    if not blocked.numel():
+        return u
+    grid = torch.linspace(limits.w[0], limits.w[1], turns, device=u.device, dtype=u.dtype)
+    wb = w[blocked]
+    cand = torch.cat((wb[None], grid[:, None].expand(-1, wb.shape[0])))  # (1 + turns, k)
+    heading = state[blocked, 2] + cand * dt
+    xb, yb = x[blocked].expand_as(cand), y[blocked].expand_as(cand)
+    ends = (xb + reach * torch.cos(heading), yb + reach * torch.sin(heading))
+    free = obstacles.first_hit(xb, yb, *ends, envs=blocked)
+    best = (free - 1e-3 * (cand - wb).abs()).argmax(0, keepdim=True)
+    out = u.clone()
+    out[blocked, 1] = cand.gather(0, best)[0]
+    out[blocked, 0] *= free.gather(0, best)[0]  # no way clear: slow down, turning on the spot
+    return out
+
+
+def steer_plan(obstacles, state: Tensor, plan: Tensor, limits: UnicycleLimits, dt: float) -> Tensor:
+    """A drawn plan (N, n, 2) as `steer_clear` will fly it from states (N, 3): step by step,
+    each command filtered at the state the filtered ones before it reach."""
+    out = []
+    for k in range(plan.shape[1]):  # a loop over the horizon, never over environments
+        u = steer_clear(obstacles, state, plan[:, k], limits, dt)
+        out.append(u)
+        state = arc_step(state, u, dt)
+    return torch.stack(out, 1)
