@@ -100,14 +100,17 @@ def measure(
 
 
 PURSUER_LABEL = {"random": "random commands"}
-#: the obstacle rows (WorldConfig.obstacles), each against the open world with sensing
+#: the obstacle rows (WorldConfig.obstacles, whether the random evader steers clear of them),
+#: each against the open world with sensing; the row that does not steer is the world's own
+#: cost (the target's), the others add the evader's (evaders.steer, its default)
 OBSTACLE_ROWS = (
-    None,
-    {"layout": "random"},
-    {"layout": "random", "occlusion": False},
-    {"layout": "random", "density": 0.2},
-    {"layout": "pillars"},
-    {"layout": "room"},
+    (None, True),
+    ({"layout": "random"}, False),
+    ({"layout": "random"}, True),
+    ({"layout": "random", "occlusion": False}, True),
+    ({"layout": "random", "density": 0.2}, True),
+    ({"layout": "pillars"}, True),
+    ({"layout": "room"}, True),
 )
 
 
@@ -141,7 +144,9 @@ def obstacle_markdown(rows: list[dict], args) -> str:
             f"{r['us_per_batched_step']:g} | {r['steps_per_s'] / open_rate:.2f} |"
         )
     lines += ["", "Target (issue 27): with 8 obstacles and occlusion at least 1/3 of the open "
-              "field's rate with sensing.", ""]  # fmt: skip
+              "field's rate with sensing (the world's own cost: the row whose evader does not "
+              "steer; steering clear costs the evader one ray a step, and ten where it is "
+              "blocked).", ""]  # fmt: skip
     return "\n".join(lines)
 
 
@@ -215,8 +220,11 @@ def main(argv=None) -> int:
         best: list[dict | None] = [None] * len(OBSTACLE_ROWS)
         rates: list[list] = [[] for _ in OBSTACLE_ROWS]
         for _ in range(args.repeats):
-            for i, obstacles in enumerate(OBSTACLE_ROWS):
-                row = measure("random", True, 0, args.envs, args.seconds, 1, obstacles=obstacles)
+            for i, (obstacles, steer) in enumerate(OBSTACLE_ROWS):
+                row = measure("random", True, 0, args.envs, args.seconds, 1, obstacles=obstacles,
+                              steer=steer)  # fmt: skip
+                if obstacles is not None:
+                    row["obstacles"] += ", evader steering" if steer else ", evader not steering"
                 rates[i].append(row["steps_per_s"])
                 if best[i] is None or row["steps_per_s"] > best[i]["steps_per_s"]:
                     best[i] = row

@@ -26,24 +26,18 @@ TURNS = 9
 
 def steer_clear(obstacles, state: Tensor, u: Tensor, limits: UnicycleLimits, dt: float,
                 lookahead: float = LOOKAHEAD_S, turns: int = TURNS) -> Tensor:  # fmt: skip
-    """The commands u (N, 2) of evaders at states (N, 3), turned where the ray ahead is blocked.
-    Only the blocked rays' environments try the other turns (few of them, most steps)."""
+    """The commands u (N, 2) of evaders at states (N, 3), turned where the ray ahead is
+    blocked; only those environments cast the other turns' rays (Obstacles.fan)."""
     reach = limits.v_max * lookahead
-    x, y, w = state[:, 0], state[:, 1], u[:, 1]
-    heading = state[:, 2] + w * dt
-    ahead = obstacles.first_hit(
-        x, y, x + reach * torch.cos(heading), y + reach * torch.sin(heading)
-    )
+    x, y, theta, w = state[:, 0], state[:, 1], state[:, 2], u[:, 1]
+    ahead = obstacles.fan(x, y, (theta + w * dt)[None], reach)[0]
     blocked = (ahead < 1.0).nonzero().squeeze(1)
     if not blocked.numel():
         return u
     grid = torch.linspace(limits.w[0], limits.w[1], turns, device=u.device, dtype=u.dtype)
     wb = w[blocked]
     cand = torch.cat((wb[None], grid[:, None].expand(-1, wb.shape[0])))  # (1 + turns, k)
-    heading = state[blocked, 2] + cand * dt
-    xb, yb = x[blocked].expand_as(cand), y[blocked].expand_as(cand)
-    ends = (xb + reach * torch.cos(heading), yb + reach * torch.sin(heading))
-    free = obstacles.first_hit(xb, yb, *ends, envs=blocked)
+    free = obstacles.fan(x[blocked], y[blocked], theta[blocked] + cand * dt, reach, envs=blocked)
     best = (free - 1e-3 * (cand - wb).abs()).argmax(0, keepdim=True)
     out = u.clone()
     out[blocked, 1] = cand.gather(0, best)[0]

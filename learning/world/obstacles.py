@@ -263,6 +263,21 @@ class Obstacles:
             t = torch.minimum(t, torch.where(hit, enter.clamp(min=0), 1.0).amin(-2))
         return t
 
+    def fan(self, x: Tensor, y: Tensor, heading: Tensor, reach: float, envs: Tensor | None = None,
+            fused: bool = True) -> Tensor:  # fmt: skip
+        """first_hit of K rays per point, `reach` long from (x, y) (n,) along heading (K, n):
+        (K, n); envs (n,) the environments the points are in (default all, n = N). fused: one
+        numba loop over the points on the CPU (first_hit in torch costs ~30 kernels a call,
+        which a steering evader pays every step); else first_hit, the same numbers."""
+        if fused and x.device.type == "cpu" and kernels() is not None:
+            idx = torch.arange(x.shape[0]) if envs is None else envs
+            out = np.empty(tuple(heading.shape), np.float64)
+            kernels()[2](x.numpy(), y.numpy(), heading.contiguous().numpy(), float(reach),
+                         self.circles.numpy(), self.boxes.numpy(), idx.numpy(), out)  # fmt: skip
+            return torch.from_numpy(out).to(x.dtype)
+        ends = (x + reach * torch.cos(heading), y + reach * torch.sin(heading))
+        return self.first_hit(x.expand_as(heading), y.expand_as(heading), *ends, envs=envs)
+
 
 def cut_chords(obstacles: Obstacles, x0, y0, x1, y1) -> tuple[Tensor, Tensor, Tensor]:
     """Chords (x0, y0) -> (x1, y1) cut STOP_SHORT before their first hit: (x, y, kept), kept
@@ -408,10 +423,20 @@ def _place(u, ev, n_circles, area, extent, gap, circles, boxes):
                     break
 
 
+def _fan_kernel(x, y, heading, reach, circles, boxes, envs, out):
+    """Obstacles.fan: out (K, n) the first_hit of each ray of each point."""
+    for i in range(x.shape[0]):
+        x0, y0, e = float(x[i]), float(y[i]), envs[i]
+        for k in range(heading.shape[0]):
+            h = float(heading[k, i])
+            out[k, i] = _hit(x0, y0, reach * math.cos(h), reach * math.sin(h), circles, boxes,
+                             e, 0.0)[0]  # fmt: skip
+
+
 @functools.cache
 def kernels() -> tuple | None:
-    """(obstruct, place) compiled by numba on first use (cached on disk), or None without
-    numba: the world imports numba only where it has obstacles."""
+    """(obstruct, place, fan) compiled by numba on first use (cached on disk), or None
+    without numba: the world imports numba only where it has obstacles."""
     try:
         import numba
     except ImportError:  # the torch paths serve
@@ -420,4 +445,4 @@ def kernels() -> tuple | None:
     global _hit, _near
     _hit = numba.njit(inline="always", **opts)(_hit)
     _near = numba.njit(inline="always", **opts)(_near)
-    return numba.njit(**opts)(_obstruct_kernel), numba.njit(**opts)(_place)
+    return tuple(numba.njit(**opts)(k) for k in (_obstruct_kernel, _place, _fan_kernel))
