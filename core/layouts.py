@@ -1,6 +1,6 @@
 """The named obstacle layouts, in the episode frame (the pursuer starts at the origin facing +x):
 their geometry, which the world (learning.world.obstacles) and the game played around them
-(core.layout_tube) share, and the box each solved game spans.
+(core.value_tube) share, and the box each solved game spans.
 
 - "pillars": 16 pillars of radius 0.5 m on a 3 m lattice (+-1.5, +-4.5 m);
 - "corridor": two walls 4 m apart along x;

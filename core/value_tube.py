@@ -7,7 +7,7 @@ grid on 2 cores), and kept in memory per process as a hjreach.policy.GamePolicy.
 A world with obstacles leaves the relative frame: on a named layout with a solved game
 (core.layouts.GAME_BOXES) the agents read the 5-D game around its obstacles instead,
 hjreach.PlanarPursuitGame in the episode frame with the layout's obstacles as reach-avoid sets
-(`layout=`); elsewhere `check_layout` says that no game is solved there.
+(`layout=`); elsewhere `game_layout` says that no game is solved there.
 
 Used by the game evader (evaders.game), the game pursuer (learning.agents.game), the HJI oracle
 of evaluation and the studies' tube stage.

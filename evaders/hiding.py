@@ -38,20 +38,22 @@ class HidingEvader(ReactiveEvader):
     def __init__(self, **params):
         self.config = HidingEvaderConfig(**params)
 
-    def spots(self, obs: EvaderObs) -> tuple[Tensor, Tensor]:
-        """(x, y), each (K, N): hiding spots from the pursuer's position. A circle's lies
+    def spots(self, obs: EvaderObs) -> tuple[Tensor, Tensor, Tensor]:
+        """(x, y, real), each (K, N): hiding spots from the pursuer's position, and which are
+        an obstacle's (not an empty slot's). A circle's lies
         `margin` beyond it on the line from the pursuer through its centre; a box offers three
         along its far side from the pursuer (across its short axis: at its middle and a fifth
         of its length from each end), for a long wall hides much more than its middle."""
         ob, m = self.spec.obstacles, self.config.margin
         px, py = obs.pursuer[:, 0], obs.pursuer[:, 1]
-        xs, ys = [], []
+        xs, ys, real = [], [], []
         c = ob.circles
         if c.shape[1]:
             dx, dy = c[0] - px, c[1] - py
             norm = torch.hypot(dx, dy).clamp(min=1e-6)
             xs.append(c[0] + (c[2] + m) * dx / norm)
             ys.append(c[1] + (c[2] + m) * dy / norm)
+            real.append(c[2] > 0)
         b = ob.boxes
         if b.shape[1]:
             along_x = b[2] >= b[3]  # the long axis is x: the far side is across y
@@ -60,7 +62,8 @@ class HidingEvader(ReactiveEvader):
             for f in (-0.6, 0.0, 0.6):
                 xs.append(torch.where(along_x, b[0] + f * b[2], far_x))
                 ys.append(torch.where(along_x, far_y, b[1] + f * b[3]))
-        return torch.cat(xs), torch.cat(ys)
+                real.append(b[2] > 0)
+        return torch.cat(xs), torch.cat(ys), torch.cat(real)
 
     def policy(self, obs: EvaderObs) -> Tensor:
         lim, dt = self.spec.limits, obs.dt
@@ -69,14 +72,14 @@ class HidingEvader(ReactiveEvader):
         if ob is None:
             return flee
         e, p = obs.evader, obs.pursuer
-        sx, sy = self.spots(obs)
+        sx, sy, real = self.spots(obs)
         ex, ey = e[:, 0].expand_as(sx), e[:, 1].expand_as(sx)
         mine = torch.hypot(sx - ex, sy - ey)
         theirs = torch.hypot(sx - p[:, 0], sy - p[:, 1])
         first = mine / lim.v_max < theirs / self.spec.pursuer_limits.v_max
         px, py = p[:, 0].expand_as(sx), p[:, 1].expand_as(sx)
         hidden = ob.first_hit(px, py, sx, sy) < 1.0
-        worth = first & hidden & (ob.first_hit(ex, ey, sx, sy) >= 1.0)
+        worth = first & hidden & real & (ob.first_hit(ex, ey, sx, sy) >= 1.0)
         best = torch.where(worth, mine, torch.inf).argmin(0, keepdim=True)
         found = worth.gather(0, best)[0]
         gx, gy = sx.gather(0, best)[0], sy.gather(0, best)[0]

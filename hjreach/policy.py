@@ -77,7 +77,7 @@ class GamePolicy:
         if slices is not None:
             slices = sorted({int(i) for i in slices})
             last = solution.sizes["time_to_go"] - 1
-            if slices[0] != 0 or slices[-1] != last:
+            if not slices or slices[0] != 0 or slices[-1] != last:
                 raise ValueError(f"slices must include the first (0) and the last ({last})")
             solution = solution.isel(time_to_go=slices)
         self.times = jnp.asarray(solution["time_to_go"].values, jnp.float32)

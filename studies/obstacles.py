@@ -62,6 +62,14 @@ def _has_game(obstacles) -> bool:
     return obstacles is None or obstacles.layout in GAME_BOXES
 
 
+def live_steps(t, steps: int, dt: float):
+    """(ic, step) mask of the steps an episode lived through, of its detections: steps 1 to
+    capture (every step where it was not caught; nan), step 0 being the reset's."""
+    last = np.where(np.isfinite(t), np.rint(np.nan_to_num(t) / dt), steps - 1)
+    k = np.arange(steps)[None]
+    return (k >= 1) & (k <= last[:, None])
+
+
 def _rows(ds, label, occlusion, world) -> list[dict]:
     rows = []
     for p in ds.pursuer.values:
@@ -74,9 +82,7 @@ def _rows(ds, label, occlusion, world) -> list[dict]:
                        out_of_sight=np.nan)  # fmt: skip
             if "detected" in ds and p == CAMERA:
                 det = ds.detected.sel(**sel).values  # (ic, step)
-                live = (
-                    np.arange(det.shape[1])[None] < np.minimum(t / world.dt, det.shape[1])[:, None]
-                )
+                live = live_steps(t, det.shape[1], world.dt)
                 row["out_of_sight"] = float(1.0 - det[live].mean())
             rows.append(row)
     return rows
@@ -270,16 +276,17 @@ def layouts_figure(rows, layouts, path: Path) -> None:
     plt.close(fig)
 
 
-def replay_figure(ds, path: Path, episodes: int = 4) -> None:
+def replay_figure(ds, path: Path, dt: float, episodes: int = 4) -> None:
     """The camera pursuer against the hiding evader among the pillars: the episodes whose
     evader spends the most steps out of sight; dots where the camera detected it."""
     t = ds.time_to_capture.values
-    det = ds.detected.values
-    live = np.arange(det.shape[1])[None] < np.minimum(t / 0.2, det.shape[1])[:, None]
-    hidden = ((~det.astype(bool)) & live).sum(1)
-    pick = np.argsort(-hidden)[:episodes]
-    fig, axes = plt.subplots(1, episodes, figsize=(4 * episodes, 4))
-    for ax, i in zip(np.atleast_1d(axes), pick, strict=True):
+    det = ds.detected.values.astype(bool)
+    live = live_steps(t, det.shape[1], dt)
+    hidden = (~det & live).sum(1)
+    episodes = min(episodes, len(t))
+    pick = np.argsort(-hidden, kind="stable")[:episodes]
+    fig, axes = plt.subplots(1, episodes, figsize=(4 * episodes, 4), squeeze=False)
+    for ax, i in zip(axes[0], pick, strict=True):
         for cx, cy, r in ds.obstacle_circles.values[i]:
             ax.add_patch(plt.Circle((cx, cy), r, color="0.6"))
         for cx, cy, hx, hy in ds.obstacle_boxes.values[i]:
@@ -288,13 +295,14 @@ def replay_figure(ds, path: Path, episodes: int = 4) -> None:
         p, e = ds.pursuer_state.values[i, : n + 1], ds.evader_state.values[i, : n + 1]
         ax.plot(p[:, 0], p[:, 1], "C0-", label="pursuer (camera)")
         ax.plot(e[:, 0], e[:, 1], "C3-", label="hiding evader")
-        seen = det[i, :n].astype(bool)
-        ax.plot(e[:n][seen, 0], e[:n][seen, 1], "k.", ms=3, label="detected")
+        seen = det[i, : n + 1] & live[i, : n + 1]
+        ax.plot(e[seen, 0], e[seen, 1], "k.", ms=3, label="detected")
         ax.set_aspect("equal")
         ax.set_xlim(-8, 8)
         ax.set_ylim(-8, 8)
-        ax.set_title(f"ic {int(ds.ic[i])}: {int(hidden[i])} of {n} steps unseen")
-    np.atleast_1d(axes)[0].legend(fontsize=7)
+        caught = "caught" if np.isfinite(t[i]) else "escaped"
+        ax.set_title(f"ic {int(ds.ic[i])}: {int(hidden[i])} of {n} steps unseen, {caught}")
+    axes[0, 0].legend(fontsize=7)
     fig.tight_layout()
     save_figure(fig, path, dpi=110)
     plt.close(fig)
@@ -332,7 +340,7 @@ def main(argv=None) -> int:
     if layouts:
         layouts_figure(rows, layouts, out / "layouts.png")
     if replay is not None:
-        replay_figure(replay, out / "replay.png")
+        replay_figure(replay, out / "replay.png", WorldConfig().dt)
     write_text(out / "README.md", markdown(rows, oracle, " ".join([PROG, *argv])))
     write_command(out, PROG, argv)
     print((out / "README.md").read_text())

@@ -14,6 +14,7 @@ from core.unicycle import UnicycleLimits, arc_step, track_velocity
 from evaders.game import flee_radially
 from learning.eval.evaluate import evaluate
 from learning.world.env import PursuitEvasionEnv, WorldConfig
+from studies.obstacles import live_steps
 
 N = 512
 
@@ -103,10 +104,10 @@ def test_the_hiding_evader_flees_in_the_open_field():
 @pytest.mark.parametrize("layout", ["pillars", "random", "room"])
 def test_the_hiding_evader_stays_out_of_sight_longer(layout):
     """Against pure pursuit on the Kalman estimate, with occlusion: the hiding evader is caught
-    less often than the random one, and among pillars and random obstacles it is in sight in
-    a smaller share of its steps (measured: 0.21 against 0.29, 0.30 against 0.41). In the room
-    it is in sight more (0.47 against 0.37), of steps it lives through twice as often: it
-    is caught in 0.42 of the episodes against 0.77."""
+    less often than the random one and is in sight in a smaller share of the steps it lives
+    through (measured on 200 ICs, caught / in sight: pillars 0.200 / 0.098 against 0.425 /
+    0.162, random layouts 0.050 / 0.203 against 0.710 / 0.349, the room 0.425 / 0.217 against
+    0.770 / 0.311)."""
     world = WorldConfig(obstacles=layout)
     ds = evaluate(["pure-pursuit-kf"], ["random", "hiding"], n_ic=200, world=world,
                   trajectories=True)  # fmt: skip
@@ -115,10 +116,7 @@ def test_the_hiding_evader_stays_out_of_sight_longer(layout):
         sel = dict(pursuer="pure-pursuit-kf", evader=e)
         t = ds.time_to_capture.sel(**sel).values
         detected = ds.detected.sel(**sel).values  # (ic, step)
-        steps = detected.shape[1]
-        live = np.arange(steps)[None] < np.minimum(t / world.dt, steps)[:, None]
-        seen[e] = detected[live].mean()
+        seen[e] = detected[live_steps(t, detected.shape[1], world.dt)].mean()
         caught[e] = np.isfinite(t).mean()
     assert caught["hiding"] < 0.7 * caught["random"], caught
-    if layout != "room":
-        assert seen["hiding"] < 0.85 * seen["random"], seen
+    assert seen["hiding"] < 0.85 * seen["random"], seen

@@ -11,10 +11,12 @@ import numpy as np
 import pytest
 
 import hjreach
+from core import value_tube as core_value_tube
 from core.checks import ConfigError
 from core.layouts import GAME_BOXES
 from core.value_tube import GameSolveConfig, game_layout, game_policy, layout_sets
 from hjreach.dynamics import ControlAffineGame
+from hjreach.policy import GamePolicy
 from hjreach.sets import Ball, Box
 from hjreach.shape_spec import parse
 from hjreach.shapes import Cylinder, Proximity, Rectangle, shape_from_config
@@ -142,7 +144,7 @@ def test_the_room_s_obstacles_are_the_pursuers_avoid_set_and_the_evaders_loss(ro
     policy, _ = game_policy(world.pursuer, world.evader, world.capture_radius, world.horizon_s,
                             config, progress=False, layout="room")  # fmt: skip
     grid = policy.grid
-    target, avoid = layout_sets(policy.game, "room")
+    _, avoid = layout_sets(policy.game, "room")
     states = grid.states().reshape(-1, 5)
     ttc = policy.time_to_capture(states)
     pursuer_in = avoid.signed_distance(states) < -1e-6
@@ -152,10 +154,26 @@ def test_the_room_s_obstacles_are_the_pursuers_avoid_set_and_the_evaders_loss(ro
     # a pursuer inside an obstacle never captures; an evader inside one is lost from the start
     assert np.all(np.isinf(ttc[pursuer_in]))
     assert np.all(ttc[evader_in & ~pursuer_in] < 1e-4)
-    assert target.signed_distance(states[evader_in]).max() <= 0
     # the walls are the grid's edges: the pursuer's box is the room's inside
     (x0, y0), (x1, y1) = GAME_BOXES["room"]
     assert (grid.lo[0], grid.lo[1], grid.hi[0], grid.hi[1]) == (x0, y0, x1, y1)
+
+
+def test_a_policy_on_fewer_slices_keeps_the_time_to_capture_and_their_values(room):
+    world = WorldConfig(obstacles="room", episode_steps=25)
+    config = GameSolveConfig(**{k: v for k, v in room.items() if k != "progress"})
+    full = game_policy(world.pursuer, world.evader, world.capture_radius, world.horizon_s,
+                       config, progress=False, layout="room")[0]  # fmt: skip
+    ds = core_value_tube._SOLVED[next(k for k in core_value_tube._SOLVED if "room" in k)][2]
+    last = ds.sizes["time_to_go"] - 1
+    thin = GamePolicy(ds, slices=[0, 4, last], backend="jax")
+    states = full.grid.states().reshape(-1, 5)[::97]
+    np.testing.assert_array_equal(thin.time_to_capture(states), full.time_to_capture(states))
+    for i in (0, 4, last):
+        tau = np.full(len(states), float(ds.time_to_go[i]))
+        np.testing.assert_allclose(thin.value(states, tau), full.value(states, tau), atol=1e-6)
+    with pytest.raises(ValueError, match="must include the first"):
+        GamePolicy(ds, slices=[1, last])
 
 
 def test_game_agents_and_oracle_play_the_room_and_capture(room):

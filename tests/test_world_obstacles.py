@@ -316,3 +316,23 @@ def test_evaluation_and_replay_play_on_a_named_layout(tmp_path):
         ((float(x), float(y)), float(r)) for x, y, r in ep["circles"]
     )
     plt.close(fig)
+
+
+@pytest.mark.parametrize("layout", ["random", "pillars", "room"])
+def test_the_fused_ray_fan_is_first_hit(layout):
+    obstacles = {"layout": layout, **({"density": 0.2} if layout == "random" else {})}
+    env = PursuitEvasionEnv(WorldConfig(num_envs=N, obstacles=obstacles, seed=8), "random")
+    env.reset()
+    g = torch.Generator().manual_seed(1)
+    x, y = env.pose[0, 1], env.pose[1, 1]
+    heading = torch.rand(5, N, generator=g) * 2 * math.pi
+    fused = env.obstacles.fan(x, y, heading, 2.5)
+    ends = (x + 2.5 * torch.cos(heading), y + 2.5 * torch.sin(heading))
+    brute = env.obstacles.first_hit(x.expand(5, N), y.expand(5, N), *ends)
+    torch.testing.assert_close(fused, brute, atol=1e-5, rtol=0)
+    assert bool((fused < 1).any()), "some rays are blocked"
+    some = torch.arange(0, N, 3)
+    part = env.obstacles.fan(x[some], y[some], heading[:, some], 2.5, envs=some)
+    torch.testing.assert_close(part, fused[:, some])
+    torch.testing.assert_close(env.obstacles.fan(x, y, heading, 2.5, fused=False), fused,
+                               atol=1e-5, rtol=0)  # fmt: skip

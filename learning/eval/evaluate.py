@@ -78,6 +78,8 @@ def evaluate(
     if n_ic < 1:
         raise ValueError(f"n_ic = {n_ic} must be >= 1")
     world = dataclasses.replace(world or WorldConfig(), seed=seed, num_envs=n_ic)
+    if hji:  # before any episode runs: a layout with no solved game has no oracle
+        game_layout(world.obstacles, "the HJI oracle")
     ps = [_resolve(p, agents.PURSUERS, params) for p in pursuers]
     es = [_resolve(e, evaders_pkg.EVADERS, params) for e in evaders]
     for what, items in (("pursuer", ps), ("evader", es)):

@@ -12,7 +12,8 @@ is cut there (`cut_chords`: the agent stops just short of the obstacle it drove 
 put where that would leave it within 0.5 mm of one, and the collision is counted), and the
 camera sees the evader only where the segment between the two is clear. Not yet modelled:
 capture is by distance alone (0.8 m reaches across a 0.4 m wall), and the privileged future
-is the evader's plan, which does not know the obstacles.
+(the evader's plan, steered clear of obstacles where the evader steers) does not stop where the
+evader would hit one.
 
 Layouts (ObstacleConfig.layout):
 - "random": `circles` + `boxes` obstacles, centres uniform in the arena [-extent, extent]^2,
@@ -266,7 +267,8 @@ class Obstacles:
     def fan(self, x: Tensor, y: Tensor, heading: Tensor, reach: float, envs: Tensor | None = None,
             fused: bool = True) -> Tensor:  # fmt: skip
         """first_hit of K rays per point, `reach` long from (x, y) (n,) along heading (K, n):
-        (K, n); envs (n,) the environments the points are in (default all, n = N). fused: one
+        (K, n); envs (n,) an index tensor of the environments the points are in (default all,
+        n = N). fused: one
         numba loop over the points on the CPU (first_hit in torch costs ~30 kernels a call,
         which a steering evader pays every step); else first_hit, the same numbers."""
         if fused and x.device.type == "cpu" and kernels() is not None:
