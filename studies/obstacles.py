@@ -277,14 +277,16 @@ def layouts_figure(rows, layouts, path: Path) -> None:
 
 
 def replay_figure(ds, path: Path, dt: float, episodes: int = 4) -> None:
-    """The camera pursuer against the hiding evader among the pillars: the episodes whose
-    evader spends the most steps out of sight; dots where the camera detected it."""
+    """The camera pursuer against the hiding evader among the pillars: of the episodes in
+    which the camera found the evader (3 detections or more), those whose evader then spent
+    the most steps out of sight; dots where the camera detected it."""
     t = ds.time_to_capture.values
     det = ds.detected.values.astype(bool)
     live = live_steps(t, det.shape[1], dt)
     hidden = (~det & live).sum(1)
+    found = (det & live).sum(1) >= 3
     episodes = min(episodes, len(t))
-    pick = np.argsort(-hidden, kind="stable")[:episodes]
+    pick = np.argsort(-np.where(found, hidden, -1), kind="stable")[:episodes]
     fig, axes = plt.subplots(1, episodes, figsize=(4 * episodes, 4), squeeze=False)
     for ax, i in zip(axes[0], pick, strict=True):
         for cx, cy, r in ds.obstacle_circles.values[i]:
