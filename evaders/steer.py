@@ -6,11 +6,11 @@ turn while the ray ahead (the heading after this step's turn, `lookahead` second
 speed) is clear, and otherwise takes, of `turns` evenly spaced turn rates, the one whose ray
 runs clear the longest (ties: the one nearest the command; the command itself counts), at the
 commanded speed times the share of that ray that is clear (where no way is clear it slows
-down and turns on the spot). The
-obstacles are the world's (learning.world.obstacles.Obstacles, read through its `first_hit`),
-so the filter depends on the evader's own state alone: its plan (the privileged future) is the
-filtered rollout of the drawn commands, exact whatever the pursuer does while the evader
-touches no obstacle (the rollout does not stop at one, as the world does).
+down and turns on the spot). The obstacles are the world's (learning.world.obstacles.Obstacles,
+read through its `fan` of rays), so the filter depends on the evader's own state alone: its
+plan (the privileged future) is the filtered rollout of the drawn commands, exact whatever the
+pursuer does while the evader touches no obstacle (the rollout does not stop at one, as the
+world does).
 """
 
 from __future__ import annotations

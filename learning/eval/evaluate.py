@@ -78,8 +78,8 @@ def evaluate(
     if n_ic < 1:
         raise ValueError(f"n_ic = {n_ic} must be >= 1")
     world = dataclasses.replace(world or WorldConfig(), seed=seed, num_envs=n_ic)
-    if hji:  # before any episode runs: a layout with no solved game has no oracle
-        game_layout(world.obstacles, "the HJI oracle")
+    # before any episode runs: a layout with no solved game has no oracle
+    layout = game_layout(world.obstacles, "the HJI oracle") if hji else None
     ps = [_resolve(p, agents.PURSUERS, params) for p in pursuers]
     es = [_resolve(e, evaders_pkg.EVADERS, params) for e in evaders]
     for what, items in (("pursuer", ps), ("evader", es)):
@@ -99,7 +99,7 @@ def evaluate(
     if clairvoyant:
         ds = _add_clairvoyant(ds, runs, es, ics, world, sensing)
     if hji:
-        ds = _add_hji(ds, ics, world, (params or {}).get("game", {}))
+        ds = _add_hji(ds, ics, world, (params or {}).get("game", {}), layout)
     return ds
 
 
@@ -200,10 +200,9 @@ def _add_trajectories(ds: xr.Dataset, runs, labels, world) -> xr.Dataset:
     return ds.assign_coords(state=["x", "y", "theta"], control=["v", "w"])
 
 
-def _add_hji(ds, ics, world, game_params):
+def _add_hji(ds, ics, world, game_params, layout):
     solve = {k: v for k, v in game_params.items() if k in GameSolveConfig.__dataclass_fields__}
     config = GameSolveConfig(**solve).oracle(world.lag_tau)
-    layout = game_layout(world.obstacles, "the HJI oracle")
     policy, key = game_policy(
         world.pursuer, world.evader, world.capture_radius, world.horizon_s, config,
         progress=False, lag_tau=world.lag_tau, layout=layout,
