@@ -157,7 +157,12 @@ _SOLVED: dict[tuple, tuple] = {}  # in-process memo: (GamePolicy, cache key, sol
 
 def _solved(pursuer, evader, capture_radius, horizon_s, config, progress, lag_tau,
             layout=None) -> tuple:  # fmt: skip
+    from hjreach.store import cache_dir
+
     memo = (
+        # the folder too: a process that solves under two caches (its $HJREACH_CACHE changed,
+        # or the pipeline's stages run in one process for two studies) finds its file in each
+        str(cache_dir(config.cache_dir).resolve()),
         pursuer,
         evader,
         float(capture_radius),

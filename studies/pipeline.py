@@ -19,9 +19,10 @@ in the same folder); a stage whose files went missing or changed is moved aside 
 line says why.
 
 Stages whose needs are done run at once, through any concurrent.futures-style executor: in this
-process (jobs=1), in local processes (jobs > 1, each with cpu_count // jobs torch and numba
-threads), or on a Dask distributed cluster (scheduler=ADDRESS; its workers must see the same
-file system, and set their own threads, e.g. NUMBA_NUM_THREADS and torch's).
+process (jobs=1), in local processes (jobs > 1), each job with its share of the cores, cores //
+jobs torch and numba threads (cores: $OMP_NUM_THREADS where set, the run's whole thread budget,
+else the machine's), or on a Dask distributed cluster (scheduler=ADDRESS; its workers must see
+the same file system, and set their own threads, e.g. NUMBA_NUM_THREADS and torch's).
 At most `jobs` stages run at once (also on a Dask cluster), the longest chains of
 stages first. One progress line per stage goes to stderr.
 """
@@ -219,6 +220,16 @@ def execute(run: str, config: dict, out: str, inputs: dict, threads: int) -> dic
     return record
 
 
+def thread_budget() -> int:
+    """The threads a run may use in all: $OMP_NUM_THREADS where it is a positive integer (the
+    test suite's 1 per worker), else the machine's logical cores."""
+    try:
+        n = int(os.environ.get("OMP_NUM_THREADS", ""))
+    except ValueError:
+        n = 0
+    return n if n > 0 else os.cpu_count() or 1
+
+
 class _Inline(cf.Executor):
     """Runs each job at submit time, in this process (jobs = 1: plain tracebacks, no spawn)."""
 
@@ -256,8 +267,7 @@ class executor:
                 ) from None
             self._pool = self._client.get_executor(pure=False)
             return self._pool, 0  # the cluster's workers decide their own threads
-        cores = os.cpu_count() or 1
-        threads = max(1, cores // self.jobs)
+        threads = max(1, thread_budget() // self.jobs)
         if self.jobs == 1:
             self._pool = _Inline()
         else:

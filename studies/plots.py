@@ -48,15 +48,14 @@ def capture_heatmaps(
 
         fov = json.loads(ds.attrs["sensing_config"])["detector"]["fov"]
     ps, es = list(ds.pursuer.values), list(ds.evader.values)
+    width, height = 3.3 * len(es) + 0.8, 3.2 * len(ps)
     fig, axes = plt.subplots(
-        len(ps),
-        len(es),
-        figsize=(3.3 * len(es) + 0.8, 3.2 * len(ps)),
-        squeeze=False,
-        sharex=True,
-        sharey=True,
-        constrained_layout=True,
+        len(ps), len(es), figsize=(width, height), squeeze=False, sharex=True, sharey=True
     )
+    # margins in inches, not constrained layout: that took 4 of the 6 s of a matrix's 45
+    # panels (the axes' label on the left, two title lines above each row, the colour bar right)
+    fig.subplots_adjust(left=0.75 / width, right=1 - 1.0 / width, bottom=0.55 / height,
+                        top=1 - 0.45 / height, wspace=0.08, hspace=0.45 / 2.75)  # fmt: skip
     x, y = ds.ic_px.values, ds.ic_py.values
     reach = float(np.hypot(x, y).max()) * 1.08
     norm = Normalize(0.0, 1.0)
@@ -103,7 +102,8 @@ def capture_heatmaps(
                 ax.set_xlabel("initial $p_x$ [m] (pursuer frame)")
             if j == 0:
                 ax.set_ylabel("initial $p_y$ [m]")
-    cbar = fig.colorbar(sc, ax=axes, shrink=0.85)
+    cax = fig.add_axes((1 - 0.8 / width, 0.2, 0.15 / width, 0.6))
+    cbar = fig.colorbar(sc, cax=cax)
     cbar.set_label(f"time to capture / T  (T = {horizon:g} s)")
     handles = [plt.Line2D([], [], marker="x", color="0.5", ls="", label="not captured")]
     fig.legend(handles=handles, loc="lower right", fontsize=8, frameon=False)

@@ -15,10 +15,12 @@ def stage_folders(cache: Path, kind: str) -> set[str]:
     return {p.parent.name for p in cache.glob(f"{kind}/*/stage.json")}
 
 
-def run_claims(tmp_path, monkeypatch, capsys, variants: list[str]):
+def run_claims(tmp_path, monkeypatch, capsys, variants: list[str], jobs: list[str] = ()):
+    """jobs: ["--jobs", "1"] runs the stages in this process (the other half of the variants
+    runs them in the preset's two processes)."""
     monkeypatch.setenv("HJREACH_CACHE", str(tmp_path / "hjreach"))
     cache, out = tmp_path / "cache", tmp_path / "claims"
-    args = ["--preset", "smoke", "--cache", str(cache), "--out", str(out)]
+    args = ["--preset", "smoke", "--cache", str(cache), "--out", str(out), *jobs]
     assert claims.main([*args, "--variants", ",".join(variants)]) == 0
     return cache, out, capsys.readouterr().out
 
@@ -52,11 +54,12 @@ def smoke_teacher_keys(name: str) -> set[str]:
 
 
 def test_claims_smoke_in_ideal_blind_and_legged(tmp_path, monkeypatch, capsys):
-    cache, out, _ = run_claims(tmp_path, monkeypatch, capsys, ["ideal"])
+    inline = ["--jobs", "1"]
+    cache, out, _ = run_claims(tmp_path, monkeypatch, capsys, ["ideal"], inline)
     teachers_ideal = stage_folders(cache, "teacher")
     tubes_ideal = stage_folders(cache, "tube")
     every = ["ideal", "blind", "legged"]
-    cache, out, text = run_claims(tmp_path, monkeypatch, capsys, every)
+    cache, out, text = run_claims(tmp_path, monkeypatch, capsys, every, inline)
 
     # blind differs from ideal only in sensing: it trained no teacher and solved no tube
     # (legged, whose world differs, did both), and what no sensing stage feeds is the same

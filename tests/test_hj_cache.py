@@ -114,27 +114,39 @@ def test_cli_solve_ls_show_plot_rm_verify(cache, tmp_path, capsys):
     assert main(["--cache-dir", str(cache), "rm", key]) == 2
 
 
-@pytest.mark.parametrize(
-    "extra,message",
-    [
-        (["--lo=5,5,-pi", "--hi=1,1,pi"], "lo < hi"),
-        (["--shape", "5,5,5"], "needs >= 7"),
-        (["--lo=-6,-6,0", "--hi=6,6,3"], "period"),
-        (["--horizon", "0"], "horizon"),
-        (["--lo=2,2,-pi", "--hi=6,6,pi"], "outside the grid"),
-        (["--param", "nonsense=1"], "unknown parameter"),
-        (["--param", "evader_v_max=-1"], "evader_v_min"),
-        (["--system", "nope"], "unknown system 'nope'"),
-        (["--system", "nope:Nope"], "cannot import module 'nope'"),
-        (["--lo", "-15,-15,-pi"], "expected one argument"),
-    ],
-)
-def test_cli_bad_input_is_one_line_and_exit_2(cache, extra, message):
-    cmd = [sys.executable, "-m", "hjreach", "--cache-dir", str(cache), "solve", "--quiet"] + extra
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
-    assert proc.returncode == 2
-    lines = proc.stderr.strip().splitlines()
-    assert len(lines) == 1 and message in lines[0] and "Traceback" not in proc.stderr
+BAD_INPUT = [
+    (["--lo=5,5,-pi", "--hi=1,1,pi"], "lo < hi"),
+    (["--shape", "5,5,5"], "needs >= 7"),
+    (["--lo=-6,-6,0", "--hi=6,6,3"], "period"),
+    (["--horizon", "0"], "horizon"),
+    (["--lo=2,2,-pi", "--hi=6,6,pi"], "outside the grid"),
+    (["--param", "nonsense=1"], "unknown parameter"),
+    (["--param", "evader_v_max=-1"], "evader_v_min"),
+    (["--system", "nope"], "unknown system 'nope'"),
+    (["--system", "nope:Nope"], "cannot import module 'nope'"),
+    (["--lo", "-15,-15,-pi"], "expected one argument"),
+]
+
+
+@pytest.mark.parametrize("extra,message", BAD_INPUT)
+def test_cli_bad_input_is_one_line_and_exit_2(cache, extra, message, capsys):
+    """In this process (a traceback would be an error raised); the first case in a process of
+    its own as well, through `python -m hjreach`."""
+    args = ["--cache-dir", str(cache), "solve", "--quiet", *extra]
+    try:
+        code = main(args)
+    except SystemExit as e:  # argparse's errors
+        code = e.code
+    stderr = capsys.readouterr().err
+    runs = [(code, stderr)]
+    if extra == BAD_INPUT[0][0]:
+        cmd = [sys.executable, "-m", "hjreach", *args]
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        runs.append((proc.returncode, proc.stderr))
+    for code, stderr in runs:
+        assert code == 2
+        lines = stderr.strip().splitlines()
+        assert len(lines) == 1 and message in lines[0] and "Traceback" not in stderr
 
 
 @pytest.mark.parametrize("damage", ["truncate", "alter"])

@@ -4,16 +4,20 @@ registered game of the same name, and ls / show / plot / the policy on it."""
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import subprocess
 import sys
 import textwrap
+from contextlib import redirect_stderr, redirect_stdout
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
 from hjreach import HolonomicGame, register_system, store
+from hjreach.__main__ import main
 from hjreach.policy import GamePolicy
 from hjreach.registry import system_from_config
 
@@ -56,7 +60,8 @@ def user_dir(tmp_path, monkeypatch):
     sys.modules.pop("my_games", None)
 
 
-def hjreach(cwd, *args) -> subprocess.CompletedProcess:
+def hjreach_process(cwd, *args) -> subprocess.CompletedProcess:
+    """`python -m hjreach` in its own process, the user's folder on its PYTHONPATH."""
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(cwd), *sys.path])}
     return subprocess.run(
         [sys.executable, "-m", "hjreach", "--cache-dir", str(cwd / "cache"), *args],
@@ -64,7 +69,19 @@ def hjreach(cwd, *args) -> subprocess.CompletedProcess:
     )  # fmt: skip
 
 
-def solved_key(out: subprocess.CompletedProcess) -> str:
+def hjreach(cwd, *args) -> SimpleNamespace:
+    """The same CLI in this process (the fixture put the user's folder on sys.path): what a
+    process would return, without its 4 s of imports. A traceback here is an error raised."""
+    out, err = io.StringIO(), io.StringIO()
+    with redirect_stdout(out), redirect_stderr(err):
+        try:
+            code = main(["--cache-dir", str(cwd / "cache"), *args])
+        except SystemExit as e:  # argparse's errors
+            code = e.code
+    return SimpleNamespace(returncode=code, stdout=out.getvalue(), stderr=err.getvalue())
+
+
+def solved_key(out) -> str:
     assert out.returncode == 0, out.stderr
     return out.stdout.split()[1]
 
@@ -79,7 +96,8 @@ def band_error(ds, b: float, a: float, r: float = 0.5) -> float:
 
 
 def test_a_users_game_solves_from_the_cli_to_its_exact_tube(user_dir):
-    key = solved_key(hjreach(user_dir, "solve", "--system", "my_games:SlowChase", *GRID, *RUN))
+    proc = hjreach_process(user_dir, "solve", "--system", "my_games:SlowChase", *GRID, *RUN)
+    key = solved_key(proc)
     ds = store.load(key, user_dir / "cache")
     cfg = json.loads(ds.attrs["config"])
     assert cfg["game"]["class"] == "my_games:SlowChase"

@@ -33,9 +33,13 @@ def test_smoke_pipeline_end_to_end(tmp_path, monkeypatch, capsys):
     assert train_vs_test_matrix.main([*args, "--out", str(tmp_path / "matrix")]) == 0
     capsys.readouterr()
     check_matrix_outputs(tmp_path)
+    # the main job ran as its preset says (two stage processes); what follows runs its stages
+    # in this process, to the same numbers (the golden digests), without two processes to
+    # start for every study (4.8 s of imports each)
+    args += INLINE
     check_cached_rerun_and_distillation(tmp_path, args, capsys)
     check_adaptation_and_direct_ppo(tmp_path, args, capsys)
-    ablation = [*ABLATION, "--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "abl")]
+    ablation = [*ABLATION, *args[2:], "--out", str(tmp_path / "abl")]
     assert latent_ablation.main(ablation) == 0
     assert "| C2 |" in (tmp_path / "abl" / "claims.md").read_text()
     capsys.readouterr()
@@ -45,6 +49,7 @@ def test_smoke_pipeline_end_to_end(tmp_path, monkeypatch, capsys):
     check_a_moved_cache_serves_every_study(tmp_path, capsys)
 
 
+INLINE = ["--jobs", "1"]
 # the latent ablation at smoke size: one seed, a few iterations of each run
 ABLATION = "--preset smoke --seeds 0 --iterations 4 --num-envs 32 --student-iterations 4 "
 ABLATION = (ABLATION + "--eval-every 2 --probe-ics 20 --ics 20").split()
@@ -67,7 +72,7 @@ def check_a_moved_cache_serves_every_study(root, capsys):
     moved = root / "elsewhere" / "cache"
     shutil.copytree(root / "cache", moved)
     shutil.move(root / "cache", root / "gone")
-    args = ["--preset", "smoke", "--cache", str(moved)]
+    args = ["--preset", "smoke", "--cache", str(moved), *INLINE]
     student = next(
         Path(r["folder"])
         for r in cache_records(moved).values()
@@ -80,7 +85,7 @@ def check_a_moved_cache_serves_every_study(root, capsys):
     studies = (train_vs_test_matrix, distillation, adaptation, direct_ppo)
     for study in studies:
         assert study.main([*args, "--out", str(root / "moved" / study.__name__)]) == 0
-    assert latent_ablation.main([*ABLATION, "--cache", str(moved), "--out", str(root / "a2")]) == 0
+    assert latent_ablation.main([*ABLATION, *args[2:], "--out", str(root / "a2")]) == 0
     err = capsys.readouterr().err
     started = [line.split("] ")[1] for line in err.splitlines() if line.endswith("started")]
     # the student, what was computed from it, and the three finetuning runs

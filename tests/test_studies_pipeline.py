@@ -69,9 +69,19 @@ def test_second_run_is_cached_and_a_failure_resumes(tmp_path):
 def test_process_jobs_share_the_cores_among_torch_and_numba_threads(tmp_path):
     stages = [pipeline.Stage(f"t{i}", "tests.pipeline_toys:threads", {"i": i}) for i in range(2)]
     out = pipeline.run(stages, tmp_path / "c", jobs=2, say=quiet)
-    share = max(1, (os.cpu_count() or 1) // 2)
+    share = max(1, pipeline.thread_budget() // 2)
     for rec in out.values():
         assert rec["result"] == {"torch": share, "numba": share}
+
+
+def test_the_thread_budget_is_omp_num_threads_where_set_else_the_cores(monkeypatch):
+    monkeypatch.setenv("OMP_NUM_THREADS", "6")
+    assert pipeline.thread_budget() == 6
+    for unset in ("", "0", "two"):
+        monkeypatch.setenv("OMP_NUM_THREADS", unset)
+        assert pipeline.thread_budget() == (os.cpu_count() or 1)
+    monkeypatch.delenv("OMP_NUM_THREADS")
+    assert pipeline.thread_budget() == (os.cpu_count() or 1)
 
 
 def test_processes_and_dask_give_the_inline_results(tmp_path):

@@ -193,3 +193,21 @@ def test_fused_and_jax_backends_play_the_same_game(solve):
     torch.testing.assert_close(out["fused"][off], out["jax"][off], rtol=0, atol=1e-5)
     close = (out["fused"] - out["jax"]).abs().amax(-1) <= 1e-3
     assert close.float().mean() >= 0.999
+
+
+def test_a_process_that_solves_under_two_cache_folders_finds_its_file_in_each(
+    tmp_path, monkeypatch
+):
+    """The in-process memo is per cache folder: the pipeline's stages, run in one process for
+    studies with caches of their own, each find the solution in their own."""
+    from hjreach import store
+
+    cfg = GameSolveConfig(shape=(21, 21, 12), extent=6.0, accuracy="low", save_every=0.5)
+    keys = []
+    for name in ("a", "b"):
+        monkeypatch.setenv("HJREACH_CACHE", str(tmp_path / name))
+        _, key = game_policy(WORLD.pursuer, WORLD.evader, WORLD.capture_radius, 1.0, cfg,
+                             progress=False)  # fmt: skip
+        assert "value" in store.load(key, tmp_path / name)
+        keys.append(key)
+    assert keys[0] == keys[1]
