@@ -14,6 +14,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
 
 from core.atomic import replacing, save_figure  # noqa: E402
 
@@ -38,34 +39,70 @@ def read_csv(path: str | os.PathLike) -> list[dict]:
         ]
 
 
+def _points(rows: Sequence[dict], metric: str) -> list[tuple]:
+    """(env steps, wall-clock minutes, value) where the row has the metric: probes are logged
+    every few iterations, so the points that exist are joined."""
+    return [
+        (r["env_steps"], r["wall_s"] / 60, r[metric])
+        for r in rows
+        if math.isfinite(r.get(metric, math.nan))
+    ]
+
+
+def plot_run(rows: Sequence[dict], path: str | os.PathLike, metrics: Sequence[str],
+             label: str) -> Path:  # fmt: skip
+    """The figure every training run draws of itself (learning.training.loop): one row per
+    metric against env steps, with the wall-clock minutes on the top axis (one run's two
+    clocks map one to one), on fixed margins. Half the axes of plot_curves' two columns:
+    0.28 s instead of 0.45 s for five rows on the AMD EPYC (Zen 3), a fifth of a smoke stage."""
+    metrics = [m for m in metrics if any(m in r for r in rows)]
+    height = 2.0 * len(metrics) + 1.0
+    fig, axes = plt.subplots(len(metrics), 1, figsize=(6.4, height), squeeze=False, sharex=True)
+    axes = axes[:, 0]
+    # margins in inches: tick labels and the y label left, the x label below, and above the
+    # wall-clock axis and the run's label
+    fig.subplots_adjust(left=1.15 / 6.4, right=0.97, bottom=0.5 / height, top=1 - 0.7 / height,
+                        hspace=0.4 / 1.6)  # fmt: skip
+    for ax, m in zip(axes, metrics, strict=True):
+        pts = _points(rows, m)
+        if pts:
+            s, _, ys = zip(*pts, strict=True)
+            ax.plot(s, ys, lw=1.2)
+        ax.set_ylabel(m)
+        ax.grid(alpha=0.3)
+    axes[-1].set_xlabel("env steps")
+    steps = np.array([r["env_steps"] for r in rows], float)
+    minutes = np.array([r["wall_s"] / 60 for r in rows])
+    if len(rows) > 1 and (np.diff(steps) > 0).all() and (np.diff(minutes) > 0).all():
+        # beyond the first and last rows at the run's mean rate, so no tick piles on an end
+        far = 1e3 * (steps[-1] - steps[0])
+        rate = (minutes[-1] - minutes[0]) / (steps[-1] - steps[0])
+        xs = np.r_[steps[0] - far, steps, steps[-1] + far]
+        ws = np.r_[minutes[0] - far * rate, minutes, minutes[-1] + far * rate]
+        to_minutes = lambda x: np.interp(x, xs, ws)  # noqa: E731
+        to_steps = lambda w: np.interp(w, ws, xs)  # noqa: E731
+        top = axes[0].secondary_xaxis("top", functions=(to_minutes, to_steps))
+        top.set_xlabel("wall-clock [min]", fontsize=9)
+    fig.suptitle(label, fontsize=10, y=1 - 0.08 / height, va="top")
+    save_figure(fig, path, dpi=120)
+    plt.close(fig)
+    return Path(path)
+
+
 def plot_curves(
     runs: dict[str, Sequence[dict]],
     path: str | os.PathLike,
     metrics: Sequence[str] = ("reward", "capture_rate", "value_loss", "surrogate_loss"),
-    quick: bool = False,
 ) -> Path:
     """One row per metric, columns: against env steps and against wall-clock minutes; one line
-    per run (label -> rows). quick: the x axes shared down each column and fixed margins in
-    place of matplotlib's constrained layout, 0.8 s instead of 1.8 s for five rows on the Zen 2
-    EPYC (every training run draws its own, learning.training.loop)."""
+    per run (label -> rows): runs compared (one run alone: plot_run)."""
     metrics = [m for m in metrics if any(m in r for rows in runs.values() for r in rows)]
     height = 2.6 * len(metrics)
-    fig, axes = plt.subplots(
-        len(metrics), 2, figsize=(10, height), squeeze=False, constrained_layout=not quick,
-        sharex="col" if quick else False,
-    )  # fmt: skip
-    if quick:  # margins in inches: tick labels and the y label left, the x label below
-        fig.subplots_adjust(left=0.9 / 10, right=0.98, bottom=0.55 / height, top=1 - 0.15 / height,
-                            hspace=0.45 / 2.6, wspace=0.2)  # fmt: skip
+    fig, axes = plt.subplots(len(metrics), 2, figsize=(10, height), squeeze=False,
+                             constrained_layout=True)  # fmt: skip
     for label, rows in runs.items():
-        steps = [r["env_steps"] for r in rows]
-        minutes = [r["wall_s"] / 60 for r in rows]
         for i, m in enumerate(metrics):
-            # probes are logged every few iterations: join the points that exist
-            pts = [
-                (s, w, r[m]) for s, w, r in zip(steps, minutes, rows, strict=True)
-                if math.isfinite(r.get(m, math.nan))
-            ]  # fmt: skip
+            pts = _points(rows, m)
             if pts:
                 s, w, ys = zip(*pts, strict=True)
                 axes[i, 0].plot(s, ys, label=label, lw=1.2)

@@ -220,7 +220,7 @@ def run(algo: Training, out: str | Path, *, progress: bool = True, resume: bool 
             break
     bar.close()
     curves.write_csv(history, out / "curves.csv")
-    curves.plot_curves({algo.label: history}, out / "curves.png", algo.metrics, quick=True)
+    curves.plot_run(history, out / "curves.png", algo.metrics, algo.label)
     return {**algo.result(True), "history": history, "checkpoint": ck_path}
 
 
