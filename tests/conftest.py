@@ -12,6 +12,9 @@ every stage process of the pipelines the tests run): its persistent compilation 
 folder per user under the system's temporary directory, lets each compile once (a smoke tube
 solve: 6.2 s cold, 2.5 s from the cache). The cache returns the executable it compiled, so no
 number changes.
+
+The tests marked `long` are collected first: pytest-xdist hands tests out in collection order,
+so a long test collected last kept one worker busy after the other had run out of tests.
 """
 
 import getpass
@@ -24,3 +27,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 _JAX_CACHE = Path(tempfile.gettempdir()) / f"hjpursuit-tests-jax-cache-{getpass.getuser()}"
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(_JAX_CACHE))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")
+
+
+def pytest_collection_modifyitems(config, items):
+    items.sort(key=lambda item: item.get_closest_marker("long") is None)  # stable: files kept

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import pytest
 import xarray as xr
 
 from studies import claims, pipeline
@@ -53,6 +54,7 @@ def smoke_teacher_keys(name: str) -> set[str]:
 # differ), what they share within a half on the cache.
 
 
+@pytest.mark.long
 def test_claims_smoke_in_ideal_blind_and_legged(tmp_path, monkeypatch, capsys):
     inline = ["--jobs", "1"]
     cache, out, _ = run_claims(tmp_path, monkeypatch, capsys, ["ideal"], inline)
@@ -77,6 +79,7 @@ def test_claims_smoke_in_ideal_blind_and_legged(tmp_path, monkeypatch, capsys):
     assert float(c3.estimate.sel(variant="ideal")) != float(c3.estimate.sel(variant="legged"))
 
 
+@pytest.mark.long
 def test_claims_smoke_in_release_and_paper(tmp_path, monkeypatch, capsys):
     every = ["release", "paper"]
     cache, out, text = run_claims(tmp_path, monkeypatch, capsys, every)

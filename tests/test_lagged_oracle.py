@@ -5,11 +5,13 @@ world's HJI oracle reads the local-local solve (core.value_tube.GameSolveConfig)
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import xarray as xr
 
 from studies import lagged_oracle
 
 
+@pytest.mark.long
 def test_refining_the_velocity_axes_moves_the_global_solve_towards_the_local_local_one(
     tmp_path, monkeypatch
 ):

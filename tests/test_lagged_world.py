@@ -6,6 +6,7 @@ global one), and a game pursuer that ignores its lag does worse."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from core.unicycle import UnicycleLimits
@@ -15,6 +16,7 @@ from learning.eval.evaluate import evaluate
 from learning.world.env import WorldConfig
 
 
+@pytest.mark.long
 def test_the_game_pursuer_captures_at_the_5d_hji_time_and_ignoring_the_lag_costs(tmp_path):
     torch.set_num_threads(1)
     # small enough for CI: a slower evader caught within the 8 s horizon, a coarse 5-D grid

@@ -75,6 +75,7 @@ def test_checkpoint_is_weights_only_and_refuses_foreign_files(tmp_path):
         checkpoints.load(tmp_path / "junk.pt")
 
 
+@pytest.mark.long
 def test_sigkilled_cli_run_resumes_to_the_uninterrupted_result(tmp_path):
     """A real kill (SIGKILL at an arbitrary moment after the first checkpoint), then the same
     command again: the final weights equal those of a run that was never interrupted."""

@@ -31,6 +31,7 @@ def started(log: Path) -> int:
     return log.read_text().count(": started") if log.exists() else 0
 
 
+@pytest.mark.long
 def test_the_smoke_main_job_killed_six_times_ends_as_an_uninterrupted_run(tmp_path):
     env = {**os.environ, "HJREACH_CACHE": str(tmp_path / "hjreach")}
     cmd = [sys.executable, "-m", "studies.train_vs_test_matrix", "--preset", "smoke"]

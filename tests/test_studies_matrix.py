@@ -24,6 +24,7 @@ from tests import golden_digests
 from tests.golden_digests import data_digest
 
 
+@pytest.mark.long
 def test_smoke_pipeline_end_to_end(tmp_path, monkeypatch, capsys):
     """One test, so pytest-xdist runs the pipeline once: the matrix, its cached rerun, every
     other study on the same cache, their numbers against the golden run's, and the cache

@@ -5,11 +5,13 @@ its oracle, and the figures are written."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import xarray as xr
 
 from studies import obstacles
 
 
+@pytest.mark.long
 def test_the_obstacle_study_writes_its_tables_verdicts_and_figures(tmp_path):
     out = tmp_path / "obstacles"
     argv = ["--ics", "12", "--densities", "0.1", "--layouts", "pillars,room",
