@@ -6,12 +6,14 @@ stopping there would have kept:
 
 CACHE: a studies cache whose runs were trained with probes and without the rule (eval_every >
 0, stop_patience = 0), e.g. the main job's with `--run student.eval_every=50`. Every teacher,
-student, finetuning and direct-PPO stage's curves.csv is replayed through
+student and direct-PPO stage's curves.csv is replayed through
 learning.training.stopping.Plateau, prefix by prefix, as the loop would have read it: for each
 run and rule, the iteration it would have stopped at, the share of its iterations and of its
 wall-clock that saves, and the probe there (capture rate, mean time-to-capture, score) against
-the run's last probe. Writes NAME.md and NAME.json. The MARL evader's probe measures the
-pursuers it beats, not a pursuer's score, so its runs are left out.
+the run's last probe. Writes NAME.md and NAME.json. Left out: the MARL evader (its probe
+measures the pursuers it beats, not a pursuer's score), finetuning (its runs cannot take the
+rule yet: the loop reads the horizon from a config's world, which FinetuneConfig lacks) and
+runs trained with the rule on (they stopped already).
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from learning.training.curves import read_csv
 from learning.training.stopping import Plateau, score
 from learning.world.env import WorldConfig
 
-KINDS = ("teacher", "student", "finetune", "direct_ppo")
+KINDS = ("teacher", "student", "direct_ppo")
 
 
 def _record(folder: Path) -> dict | None:
@@ -49,10 +51,13 @@ def runs(cache: Path) -> list[tuple[str, list[dict], float]]:
                 continue
             values = record["config"].get("values", {})
             rows = read_csv(folder / "curves.csv")
-            if not any(math.isfinite(r.get("eval_capture_rate", math.nan)) for r in rows):
+            probed = any(math.isfinite(r.get("eval_capture_rate", math.nan)) for r in rows)
+            if not probed or values.get("stop_patience"):
                 continue
             who = " ".join(str(values[k]) for k in ("arch", "mode") if values.get(k))
-            label = f"{kind} {who} vs {values.get('evader') or 'game'} s{values.get('seed', 0)}"
+            # the stage's key too: one cache may hold a run of the same name per world variant
+            label = (f"{kind} {who} vs {values.get('evader') or 'game'} "
+                     f"s{values.get('seed', 0)} ({folder.name[:6]})")  # fmt: skip
             world = WorldConfig(**values.get("world_overrides", {}))
             out.append((label.replace("  ", " "), rows, world.horizon_s))
     return out
@@ -62,8 +67,10 @@ def replay(rows: list[dict], horizon: float, rule: Plateau) -> dict:
     """The rule read over the run's rows as the loop reads them: the first row at which it
     stops (the last row where it never does) and that row's probe against the last probe."""
     probes = [r for r in rows if math.isfinite(score(r, horizon))]
+    if not probes:
+        raise ValueError("a run without probes (eval_every = 0) has nothing to stop on")
     stop = next(
-        (r for r in probes if rule.reached(probes[: probes.index(r) + 1], horizon)), probes[-1]
+        (r for i, r in enumerate(probes) if rule.reached(probes[: i + 1], horizon)), probes[-1]
     )
     last = probes[-1]
     return {
@@ -141,7 +148,9 @@ def main(argv=None) -> int:
     rows, text = report(args.cache, rules)
     if not rows:
         ap.error(f"no training run with probes under {args.cache} (train with eval_every > 0)")
-    write(args.name, rows, text, args.results)
+    # strict JSON: a probe without captures has no mean time (None, not NaN)
+    data = [{k: None if v != v else v for k, v in r.items()} for r in rows]
+    write(args.name, data, text, args.results)
     print(text)
     return 0
 

@@ -20,9 +20,9 @@ line says why.
 
 Stages whose needs are done run at once, through any concurrent.futures-style executor: in this
 process (jobs=1), in local processes (jobs > 1), each job with its share of the cores, cores //
-jobs torch and numba threads (cores: $OMP_NUM_THREADS where set, the run's whole thread budget,
-else the machine's), or on a Dask distributed cluster (scheduler=ADDRESS; its workers must see
-the same file system, and set their own threads, e.g. NUMBA_NUM_THREADS and torch's).
+jobs torch and numba threads (cores: $HJPURSUIT_THREADS where set, the run's whole thread
+budget, else the machine's), or on a Dask distributed cluster (scheduler=ADDRESS; its workers
+must see the same file system, and set their own threads, e.g. NUMBA_NUM_THREADS and torch's).
 At most `jobs` stages run at once (also on a Dask cluster), the longest chains of
 stages first. One progress line per stage goes to stderr.
 """
@@ -221,10 +221,11 @@ def execute(run: str, config: dict, out: str, inputs: dict, threads: int) -> dic
 
 
 def thread_budget() -> int:
-    """The threads a run may use in all: $OMP_NUM_THREADS where it is a positive integer (the
-    test suite's 1 per worker), else the machine's logical cores."""
+    """The threads a run may use in all: $HJPURSUIT_THREADS where it is a positive integer (the
+    test suite's 1 per worker; a variable of this project's, so that an OMP_NUM_THREADS set for
+    other reasons changes nothing here), else the machine's logical cores."""
     try:
-        n = int(os.environ.get("OMP_NUM_THREADS", ""))
+        n = int(os.environ.get("HJPURSUIT_THREADS", ""))
     except ValueError:
         n = 0
     return n if n > 0 else os.cpu_count() or 1

@@ -24,6 +24,7 @@ from pathlib import Path
 
 os.environ.setdefault("NUMBA_NUM_THREADS", "1")
 os.environ.setdefault("OMP_NUM_THREADS", "1")
+os.environ.setdefault("HJPURSUIT_THREADS", "1")  # a pipeline's stages in a worker: 1 thread
 _JAX_CACHE = Path(tempfile.gettempdir()) / f"hjpursuit-tests-jax-cache-{getpass.getuser()}"
 os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(_JAX_CACHE))
 os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0.2")

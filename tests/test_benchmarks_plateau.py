@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import math
 
+import pytest
+
 from benchmarks import plateau
 from learning.training.curves import write_csv
 from learning.training.stopping import Plateau
@@ -35,6 +37,8 @@ def test_the_stop_is_the_first_probe_after_patience_probes_without_improvement(t
     assert three["stop_iteration"] == 80  # probes 6-8 after the improvement at 5
     never = plateau.replay(rows, 20.0, Plateau(3, 0.001))
     assert never["stop_iteration"] == 80 and never["iterations_saved"] == 0.0
+    with pytest.raises(ValueError, match="without probes"):
+        plateau.replay([r for r in rows if "eval_mean_ttc" not in r], 20.0, Plateau(2, 0.05))
     # a run in a cache, as the pipeline leaves it; a stage not finished is skipped
     folder = tmp_path / "cache" / "student" / "0123456789abcdef"
     folder.mkdir(parents=True)
@@ -44,6 +48,6 @@ def test_the_stop_is_the_first_probe_after_patience_probes_without_improvement(t
     (folder / "stage.json").write_text(json.dumps(record))
     (tmp_path / "cache" / "teacher" / "unfinished").mkdir(parents=True)
     found, text = plateau.report(tmp_path / "cache", [Plateau(2, 0.05)])
-    assert [r["run"] for r in found] == ["student partial vs random s2"]
+    assert [r["run"] for r in found] == ["student partial vs random s2 (012345)"]
     assert found[0]["stop_iteration"] == 40 and "| 2, 0.05 | 1 | 50% | 50% |" in text
     assert math.isclose(found[0]["capture_at_stop"], 1.0)

@@ -3,6 +3,7 @@ the variants share where they may."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import pytest
@@ -16,7 +17,7 @@ def stage_folders(cache: Path, kind: str) -> set[str]:
     return {p.parent.name for p in cache.glob(f"{kind}/*/stage.json")}
 
 
-def run_claims(tmp_path, monkeypatch, capsys, variants: list[str], jobs: list[str] = ()):
+def run_claims(tmp_path, monkeypatch, capsys, variants: list[str], jobs: Sequence[str] = ()):
     """jobs: ["--jobs", "1"] runs the stages in this process (the other half of the variants
     runs them in the preset's two processes)."""
     monkeypatch.setenv("HJREACH_CACHE", str(tmp_path / "hjreach"))

@@ -108,7 +108,9 @@ def test_a_users_game_solves_from_the_cli_to_its_exact_tube(user_dir):
     ds2 = store.load(key2, user_dir / "cache")
     assert band_error(ds2, 1.0, 0.5) < 0.01
     assert band_error(ds2, 1.0, 0.25) > 0.2  # a solve that ignored the parameter fails
-    # ls names the class, show prints the config, plot draws it
+    # ls names the class, show prints the config, plot draws it: none of them imports the
+    # user's module (in this process it must be gone first, as in a process of its own)
+    sys.modules.pop("my_games", None)
     ls = hjreach(user_dir, "ls")
     assert ls.returncode == 0 and f"{key}  my_games:SlowChase" in ls.stdout, ls.stdout
     show = hjreach(user_dir, "show", key)
@@ -116,6 +118,7 @@ def test_a_users_game_solves_from_the_cli_to_its_exact_tube(user_dir):
     png = user_dir / "slow.png"
     assert hjreach(user_dir, "plot", key, "--out", str(png)).returncode == 0
     assert png.stat().st_size > 10_000
+    assert "my_games" not in sys.modules
 
 
 def test_a_user_class_that_shares_a_registered_name_has_its_own_entry(user_dir):

@@ -6,6 +6,7 @@ import math
 import pytest
 import torch
 
+from benchmarks import plateau
 from core import checkpoints
 from core.checks import ConfigError
 from learning.training.stopping import Plateau, converged, score
@@ -62,4 +63,8 @@ def test_a_run_stops_on_its_plateau_records_it_and_resumes_as_final(tmp_path):
     ]
     # without the rule the same run goes on
     free = TeacherConfig(**{**cfg.to_dict(), "stop_patience": 0})
-    assert len(train_teacher(free, tmp_path / "u", progress=False)["history"]) == 6
+    whole = train_teacher(free, tmp_path / "u", progress=False)["history"]
+    assert len(whole) == 6
+    # benchmarks.plateau, replaying the rule over the free run, stops where the rule did
+    rule = Plateau(cfg.stop_patience, cfg.stop_tolerance)
+    assert plateau.replay(whole, cfg.world(0, 1).horizon_s, rule)["stop_iteration"] == 3

@@ -40,7 +40,8 @@ def test_smoke_pipeline_end_to_end(tmp_path, monkeypatch, capsys):
     args += INLINE
     check_cached_rerun_and_distillation(tmp_path, args, capsys)
     check_adaptation_and_direct_ppo(tmp_path, args, capsys)
-    ablation = [*ABLATION, *args[2:], "--out", str(tmp_path / "abl")]
+    cache_and_jobs = ["--cache", str(tmp_path / "cache"), *INLINE]  # ABLATION names the preset
+    ablation = [*ABLATION, *cache_and_jobs, "--out", str(tmp_path / "abl")]
     assert latent_ablation.main(ablation) == 0
     assert "| C2 |" in (tmp_path / "abl" / "claims.md").read_text()
     capsys.readouterr()
@@ -86,7 +87,8 @@ def check_a_moved_cache_serves_every_study(root, capsys):
     studies = (train_vs_test_matrix, distillation, adaptation, direct_ppo)
     for study in studies:
         assert study.main([*args, "--out", str(root / "moved" / study.__name__)]) == 0
-    assert latent_ablation.main([*ABLATION, *args[2:], "--out", str(root / "a2")]) == 0
+    moved_args = [*ABLATION, "--cache", str(moved), *INLINE, "--out", str(root / "a2")]
+    assert latent_ablation.main(moved_args) == 0
     err = capsys.readouterr().err
     started = [line.split("] ")[1] for line in err.splitlines() if line.endswith("started")]
     # the student, what was computed from it, and the three finetuning runs

@@ -66,21 +66,24 @@ def test_second_run_is_cached_and_a_failure_resumes(tmp_path):
     assert runs(log) == 5  # everything cached
 
 
-def test_process_jobs_share_the_cores_among_torch_and_numba_threads(tmp_path):
+def test_process_jobs_share_the_cores_among_torch_and_numba_threads(tmp_path, monkeypatch):
+    # a budget of 4 (numba allowed 2 in the stage processes): two jobs get 2 threads each
+    monkeypatch.setenv("HJPURSUIT_THREADS", "4")
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "2")
     stages = [pipeline.Stage(f"t{i}", "tests.pipeline_toys:threads", {"i": i}) for i in range(2)]
     out = pipeline.run(stages, tmp_path / "c", jobs=2, say=quiet)
-    share = max(1, pipeline.thread_budget() // 2)
     for rec in out.values():
-        assert rec["result"] == {"torch": share, "numba": share}
+        assert rec["result"] == {"torch": 2, "numba": 2}
 
 
-def test_the_thread_budget_is_omp_num_threads_where_set_else_the_cores(monkeypatch):
-    monkeypatch.setenv("OMP_NUM_THREADS", "6")
+def test_the_thread_budget_is_hjpursuit_threads_where_set_else_the_cores(monkeypatch):
+    monkeypatch.setenv("HJPURSUIT_THREADS", "6")
+    monkeypatch.setenv("OMP_NUM_THREADS", "1")  # OpenMP's own: not the budget
     assert pipeline.thread_budget() == 6
     for unset in ("", "0", "two"):
-        monkeypatch.setenv("OMP_NUM_THREADS", unset)
+        monkeypatch.setenv("HJPURSUIT_THREADS", unset)
         assert pipeline.thread_budget() == (os.cpu_count() or 1)
-    monkeypatch.delenv("OMP_NUM_THREADS")
+    monkeypatch.delenv("HJPURSUIT_THREADS")
     assert pipeline.thread_budget() == (os.cpu_count() or 1)
 
 
