@@ -87,7 +87,7 @@ def replay(rows: list[dict], horizon: float, rule: Plateau) -> dict:
     }
 
 
-def report(cache: Path, rules: list[Plateau]) -> tuple[list[dict], str]:
+def report(cache: Path, rules: list[Plateau], source: str = "") -> tuple[list[dict], str]:
     found = runs(cache)
     rows = [
         {"run": label, "patience": rule.patience, "tolerance": rule.tolerance,
@@ -103,6 +103,7 @@ def report(cache: Path, rules: list[Plateau]) -> tuple[list[dict], str]:
         "against the run's training evader; score = mean time-to-capture with a miss counted at "
         "the horizon (learning.training.stopping). Saved: the share of the run's iterations and "
         "of its wall-clock after the stop.",
+        *(["", f"The cache: {source}"] if source else []),
         "",
         "| rule (patience, tolerance [s]) | runs | iterations saved (mean) | wall saved (mean) | "
         "score at stop - last [s] (mean, worst) | capture at stop - last (mean, worst) |",
@@ -140,12 +141,13 @@ def main(argv=None) -> int:
     ap.add_argument("--patience", type=int, nargs="+", default=[2, 3, 5])
     ap.add_argument("--tolerance", type=float, nargs="+", default=[0.05, 0.2])
     ap.add_argument("--name", default="plateau")
+    ap.add_argument("--source", default="", help="how the cache was made (a command), printed")
     ap.add_argument("--results", type=Path, default=RESULTS)
     args = ap.parse_args(argv)
     if not args.cache.is_dir():
         ap.error(f"{args.cache} is not a studies cache folder")
     rules = [Plateau(p, t) for p in args.patience for t in args.tolerance]
-    rows, text = report(args.cache, rules)
+    rows, text = report(args.cache, rules, args.source)
     if not rows:
         ap.error(f"no training run with probes under {args.cache} (train with eval_every > 0)")
     # strict JSON: a probe without captures has no mean time (None, not NaN)

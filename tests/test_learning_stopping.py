@@ -43,6 +43,16 @@ def test_a_plateau_is_patience_probes_without_an_improvement_beyond_the_toleranc
         Plateau(patience=-1)
 
 
+def test_probes_that_caught_nothing_yet_are_no_plateau():
+    rule = Plateau(patience=2, tolerance=0.1)
+    start = [probe(0.0, math.nan)] * 4  # the run has not begun to learn
+    assert rule.since(start, H) == 0 and not rule.reached(start, H)
+    rows = [*start, probe(0.2, 9.0), probe(0.2, 9.0), probe(0.2, 9.0)]
+    assert rule.since(rows, H) == 2 and rule.reached(rows, H)  # counted from its first catch
+    # once it has caught something, a probe that catches nothing is no improvement
+    assert rule.since([*rows[:5], probe(0.0, math.nan)], H) == 1
+
+
 def test_a_run_stops_on_its_plateau_records_it_and_resumes_as_final(tmp_path):
     torch.set_num_threads(1)
     with pytest.raises(ConfigError, match="eval_every"):

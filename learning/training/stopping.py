@@ -6,9 +6,12 @@ time-to-capture with an uncaptured episode counted at the horizon, cap * ttc + (
 one number, lower is better, that falls both when more episodes are captured and when they are
 captured sooner. A probe *improves* when its score is below the best score before it by more
 than `tolerance` seconds. The run has plateaued once `patience` probes in a row have not
-improved; it stops there (learning.training.loop). With the rule on, every evaluated row
-carries its `eval_score` and `plateau` (the probes since the last improvement); `converged`
-reads the rule back from any history with probes (the claims' convergence flags).
+improved; it stops there (learning.training.loop). Probes that caught nothing before the first
+one that caught something do not count: a run still at the horizon has not begun to learn (the
+main job's teachers against the MARL evader catch nothing for their first 30-50 iterations,
+and patience 2 or 3 stopped them there, benchmarks/plateau.py). With the rule on, every
+evaluated row carries its `eval_score` and `plateau` (the probes since the last improvement);
+`converged` reads the rule back from any history with probes (the claims' convergence flags).
 
 Why a censored mean and an absolute tolerance: the capture rate saturates at 1 long before the
 times stop falling, and the times alone ignore misses; a relative tolerance would let a slow
@@ -47,8 +50,8 @@ class Plateau:
         best, since = math.inf, 0
         for row in history:
             s = score(row, horizon)
-            if not math.isfinite(s):
-                continue
+            if not math.isfinite(s) or (best == math.inf and s >= horizon):
+                continue  # no probe, or nothing caught yet
             if s < best - self.tolerance:
                 best, since = s, 0
             else:
