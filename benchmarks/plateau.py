@@ -11,8 +11,8 @@ learning.training.stopping.Plateau, prefix by prefix, as the loop would have rea
 run and rule, the iteration it would have stopped at, the share of its iterations and of its
 wall-clock that saves, and the probe there (capture rate, mean time-to-capture, score) against
 the run's last probe. Writes NAME.md and NAME.json. Left out: the MARL evader (its probe
-measures the pursuers it beats, not a pursuer's score), finetuning (its runs cannot take the
-rule yet: the loop reads the horizon from a config's world, which FinetuneConfig lacks) and
+measures the pursuers it beats, not a pursuer's score), finetuning (its stage values hold no
+world of their own to take the horizon from; the adaptation study reads its curves whole) and
 runs trained with the rule on (they stopped already).
 """
 

@@ -96,6 +96,18 @@ def test_latent_finetune_trains_only_the_encoder_and_starts_at_the_unadapted_stu
     assert evaluate_student(loaded, lcfg, 20)[0] >= 0.0
 
 
+def test_finetuning_takes_the_stopping_rule(student_path, tmp_path):
+    """Its horizon from the student's world (FinetuneConfig has none of its own): with a
+    tolerance no probe beats, patience 2 stops at the second probe after row 0's."""
+    cfg = FinetuneConfig.from_preset("smoke", student=student_path, iterations=6, eval_every=1,
+                                     stop_patience=2, stop_tolerance=1e6)  # fmt: skip
+    h = finetune(cfg, tmp_path / "ft", progress=False)["history"]
+    caught = [r for r in h if r["eval_capture_rate"] > 0]
+    assert caught, "the smoke student catches nothing: the rule would never start counting"
+    first = h.index(caught[0])
+    assert len(h) == first + 3 and h[-1]["plateau"] == 2
+
+
 def test_finetune_resume_equals_uninterrupted(student_path, tmp_path):
     cfg = FinetuneConfig.from_preset("smoke", student=student_path, iterations=5, eval_every=0)
     full = finetune(cfg, tmp_path / "full", progress=False)

@@ -124,6 +124,10 @@ class Training(ABC):
     def checkpoint_config(self) -> dict:
         return self.cfg.to_dict()
 
+    def horizon_s(self) -> float:
+        """The episode horizon [s] the probe's score counts a miss at (the stopping rule)."""
+        return self.cfg.world(0, 1).horizon_s
+
     @abstractmethod
     def state(self) -> dict:
         """What a checkpoint holds besides the config, iteration, history and final flag."""
@@ -186,7 +190,7 @@ def run(algo: Training, out: str | Path, *, progress: bool = True, resume: bool 
             t0 = time.perf_counter()  # row 0's evaluation is not training time
     bar = curves.progress(cfg.iterations, start, algo.desc, progress)
     rule = Plateau(cfg.stop_patience, cfg.stop_tolerance)
-    horizon = cfg.world(0, 1).horizon_s if rule.patience else math.nan
+    horizon = algo.horizon_s() if rule.patience else math.nan
     done_here = 0
     for it in range(start, cfg.iterations):
         if it % cfg.checkpoint_every == 0 or done_here == 0:

@@ -299,6 +299,10 @@ class DaggerRun(loop.Training):
     def state(self) -> dict:
         return {"model": self.student.state_dict(), "optimizer": self.opt.state_dict()}
 
+    def horizon_s(self) -> float:
+        # the student's world: finetuning's own config has none (it runs in its student's)
+        return self.scfg.world(0, 1).horizon_s
+
     def load_state(self, ck: dict) -> None:
         self.student.load_state_dict(ck["model"])
         self.opt.load_state_dict(ck["optimizer"])
