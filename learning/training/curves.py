@@ -53,9 +53,10 @@ def plot_run(rows: Sequence[dict], path: str | os.PathLike, metrics: Sequence[st
              label: str) -> Path:  # fmt: skip
     """The figure every training run draws of itself (learning.training.loop): one row per
     metric against env steps, with the wall-clock minutes on the top axis (one run's two
-    clocks map one to one; a run whose clock does not rise from row to row, as none does,
-    goes without it), on fixed margins. Half the axes of plot_curves' two columns: 0.34 s
-    instead of 0.52 s for five rows (medians, AMD EPYC Zen 3/4), a fifth of a smoke stage."""
+    clocks map one to one; where the wall-clock does not rise strictly from row to row there
+    is no such map, and no top axis), on fixed margins. Half the axes of plot_curves' two
+    columns: 0.34 s instead of 0.52 s for five rows (medians, AMD EPYC Zen 3/4), a fifth of a
+    smoke stage."""
     metrics = [m for m in metrics if any(m in r for r in rows)]
     height = 2.0 * len(metrics) + 1.0
     fig, axes = plt.subplots(len(metrics), 1, figsize=(6.4, height), squeeze=False, sharex=True)

@@ -268,9 +268,9 @@ class Obstacles:
             fused: bool = True) -> Tensor:  # fmt: skip
         """first_hit of K rays per point, `reach` long from (x, y) (n,) along heading (K, n):
         (K, n); envs (n,) an index tensor of the environments the points are in (default all,
-        n = N). fused: one
-        numba loop over the points on the CPU (first_hit in torch costs ~30 kernels a call,
-        which a steering evader pays every step); else first_hit, the same numbers."""
+        n = N). fused: one numba loop over the points on the CPU (first_hit in torch costs ~30
+        kernels a call, which a steering evader pays every step); else first_hit, the same
+        numbers."""
         if fused and x.device.type == "cpu" and kernels() is not None:
             idx = torch.arange(x.shape[0]) if envs is None else envs
             out = np.empty(tuple(heading.shape), np.float64)
