@@ -242,7 +242,19 @@ PAPER = combined(
     RELEASE,
     BLIND,
 )
-VARIANTS = {v.name: v for v in (IDEAL, LEGGED, BLIND, RELEASE, PAPER)}
+OBSTACLES = Variant(
+    "obstacles",
+    "the paper's first stated limitation: static obstacles (random layouts of 4 circles and "
+    "4 boxes covering about 8 % of a 16 m square) that block motion and the camera's line of "
+    "sight; the teacher reads the 4 nearest obstacles (privileged, as the evader's future), the "
+    "student a 16-ray row of a depth image across its field of view, as an RGB-D camera gives",
+    world={"obstacles": {"layout": "random", "density": 0.08}},
+    runs={"teacher": {"net": {"obstacles": 4}}, "student": {"net": {"depth_rays": 16}}},
+)
+VARIANTS = {v.name: v for v in (IDEAL, LEGGED, BLIND, RELEASE, PAPER, OBSTACLES)}
+#: the variants played in the open field, where the game and its HJI oracle are solved in the
+#: relative frame: those the paper's claims are measured in (studies.claims)
+OPEN_FIELD = {n: v for n, v in VARIANTS.items() if v.world.get("obstacles") is None}
 
 
 def variant(name: str, world: Mapping | None = None, runs: Mapping | None = None) -> Variant:

@@ -39,7 +39,7 @@ from core.atomic import save_figure, write_text
 from core.checks import ConfigError  # noqa: E402
 from learning.cli import OneLineParser  # noqa: E402
 from learning.eval.evaluate import write_netcdf  # noqa: E402
-from learning.variants import VARIANTS, variant  # noqa: E402
+from learning.variants import OPEN_FIELD, variant  # noqa: E402
 from studies import (  # noqa: E402
     adaptation,
     claim_data,
@@ -353,8 +353,8 @@ def run_variant(name: str, preset: dict, args) -> xr.Dataset:
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     ap = OneLineParser(prog=PROG, description=__doc__.split("\n\n")[0])
-    ap.add_argument("--variants", default=",".join(VARIANTS),
-                    help=f"comma-separated, of {', '.join(VARIANTS)}")  # fmt: skip
+    ap.add_argument("--variants", default=",".join(OPEN_FIELD),
+                    help=f"comma-separated, of {', '.join(OPEN_FIELD)}")  # fmt: skip
     ap.add_argument("--preset", default="default", help=f"one of {', '.join(PIPELINE)}")
     ap.add_argument(
         "--seeds",
@@ -373,6 +373,12 @@ def main(argv=None) -> int:
             raise ConfigError(f"--variants {args.variants!r} must name distinct variants")
         for name in names:
             variant(name)  # every name is checked before anything trains
+            if name not in OPEN_FIELD:
+                raise ConfigError(
+                    f"--variants: the claims are measured in the open field ("
+                    f"{', '.join(OPEN_FIELD)}); {name!r} has obstacles, where no game is solved "
+                    "in the relative frame (python -m studies.obstacles plays it)"
+                )
         preset = dict(preset_of(args.preset, args.seeds, args.jobs), size=args.preset)
         if args.seeds is None:
             preset["seeds"] = preset["claim_seeds"]
@@ -405,9 +411,9 @@ def _one_variant(argv: list[str], name: str) -> list[str]:
 
 
 def load_variants(out: Path) -> dict[str, xr.Dataset]:
-    """The claims data of every variant under out (out/<variant>/data.nc), in VARIANTS order."""
+    """The claims data of every variant under out (out/<variant>/data.nc), in OPEN_FIELD order."""
     found = {}
-    for name in VARIANTS:
+    for name in OPEN_FIELD:
         if (out / name / DATA_FILE).exists():
             found[name] = xr.load_dataset(out / name / DATA_FILE, engine="h5netcdf")
     return found
@@ -441,13 +447,13 @@ def write_tables(out: Path, argv: list[str]) -> int:
             f"- `{n}` (preset `{d.attrs['preset']}`, seeds {claim_data.seeds_of(d)}; the run that "
             f"wrote it: {float(d.attrs['pipeline_s']) / 60:.1f} min, "
             f"{d.attrs.get('stages_run', '?')} of {d.attrs.get('stages', '?')} stages run, the "
-            f"rest cached): {VARIANTS[n].why}."
+            f"rest cached): {OPEN_FIELD[n].why}."
             for n, d in data.items()
         ),
         *(
-            [f"- not yet run with these rules: {', '.join(v for v in VARIANTS if v not in data)} "
+            [f"- not yet run with these rules: {', '.join(v for v in OPEN_FIELD if v not in data)} "
              f"(`{PROG} --variants NAME`)"]
-            if len(data) < len(VARIANTS)
+            if len(data) < len(OPEN_FIELD)
             else []
         ),
     ]  # fmt: skip

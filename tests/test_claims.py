@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import xarray as xr
 
-from learning.variants import VARIANTS
+from learning.variants import OPEN_FIELD
 from studies import claim_data, claims, pipeline
 from studies.cli import preset_of
 
@@ -31,7 +31,7 @@ def run_claims(tmp_path, monkeypatch, capsys, variants: list[str], jobs: Sequenc
 
 def check_the_claims_table(out: Path, text: str, variants: list[str]):
     ds = xr.load_dataset(out / "claims.nc", engine="h5netcdf")
-    variants = [v for v in VARIANTS if v in variants]  # the tables list them in this order
+    variants = [v for v in OPEN_FIELD if v in variants]  # the tables list them in this order
     assert list(ds.variant.values) == variants
     for cid in ("C1 speed", "C1 reward", "C2", "C3 random = marl", "C3 game longest", "C4",
                 "C5 pi_rand", "C5 pi_rand, 5 robot-min", "C6 slower, full", "C7, vs random",

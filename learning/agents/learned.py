@@ -22,7 +22,7 @@ from learning.agents.networks import (
     direct_actor_critic,
 )
 from learning.world.env import WorldConfig
-from learning.world.features import ActionScale, PartialObs, TeacherObs, student_obs
+from learning.world.features import ActionScale, PartialObs, TeacherObs
 from learning.world.sensing import SensingConfig, camera
 
 
@@ -37,7 +37,8 @@ class TeacherPursuer(Pursuer):
         self.latent = None
 
     def observation(self, config):
-        return TeacherObs(self.policy.arch, config.horizon_s, self.policy.config.angle)
+        net = self.policy.config
+        return TeacherObs(self.policy.arch, config.horizon_s, net.angle, net.obstacles)
 
     def bind(self, config) -> None:
         super().bind(config)
@@ -127,8 +128,7 @@ class StudentPursuer(Pursuer):
     def act(self, obs) -> Tensor:
         if self.source == "estimate":
             self.state(obs)  # a clear error when the world has no sensing
-        x = student_obs(self.student.mode, obs, self.student.config.angle)
-        inp = torch.cat((x, self.prev), -1)
+        inp = torch.cat((self.student.observe(obs), self.prev), -1)
         fresh = None if not self.memory_reset else obs.step % self.memory_reset == 0
         _, a, self.hidden = self.student.step(inp, self.hidden, fresh)
         self.prev = a.clamp(-1.0, 1.0)

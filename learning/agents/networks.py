@@ -20,7 +20,8 @@ import torch
 from torch import Tensor, nn
 
 from core.checks import ConfigError, check_choice, check_int, check_number
-from learning.world.features import ANGLES, REL_DIM, VAR_DIM
+from learning.world.features import ANGLES, REL_DIM, VAR_DIM, student_obs
+from learning.world.obstacles import OBSTACLE_DIM
 
 ARCHS = ("lookahead", "reactive", "lookback")
 ACTION_DIM = 2
@@ -56,11 +57,13 @@ class NetConfig:
     init_std: float = 0.5
     obs_norm: bool = True
     angle: str = "heading"  # the relative angle it reads (learning.world.features.ANGLES)
+    obstacles: int = 0  # the nearest obstacles it reads (features.obstacle_features); 0: none
 
     def __post_init__(self) -> None:
         _check_net(self, ("actor_hidden", "critic_hidden", "encoder_hidden"),
                    ("latent_dim", "lstm_hidden"))  # fmt: skip
         check_number("NetConfig", "init_std", self.init_std, 0.0, 10.0, lo_open=True)
+        check_int("NetConfig", "obstacles", self.obstacles, 0, 64)
 
 
 def mlp(inp: int, hidden: tuple[int, ...], out: int) -> nn.Sequential:
@@ -131,20 +134,24 @@ class ActorCritic(nn.Module):
             raise ConfigError("lookahead needs WorldConfig.future_steps >= 1")
         if arch == "lookahead" and obs_dim is not None:
             raise ConfigError("ActorCritic.obs_dim is for the reactive and lookback actors")
-        base = REL_DIM if obs_dim is None else obs_dim
+        if obs_dim is not None and config.obstacles:
+            raise ConfigError("NetConfig.obstacles: obstacle features are privileged, for teachers")
+        # the present state's inputs: the relative state, then the nearest obstacles
+        self.now_dim = now = REL_DIM + OBSTACLE_DIM * config.obstacles
+        base = now if obs_dim is None else obs_dim
         self.actor_dim = {
             "reactive": base,
-            "lookahead": REL_DIM + self.future_dim,
+            "lookahead": now + self.future_dim,
             "lookback": base + ACTION_DIM,
         }[arch]
-        self.critic_dim = REL_DIM + self.future_dim + 1 if critic_dim is None else critic_dim
+        self.critic_dim = now + self.future_dim + 1 if critic_dim is None else critic_dim
         self.actor_norm = EmpiricalNormalization(self.actor_dim, config.obs_norm)
         self.critic_norm = EmpiricalNormalization(self.critic_dim, config.obs_norm)
         self.encoder = None
         self.lstm = None
         if arch == "lookahead":
             self.encoder = mlp(self.future_dim, config.encoder_hidden, config.latent_dim)
-            self.actor = mlp(REL_DIM + config.latent_dim, config.actor_hidden, ACTION_DIM)
+            self.actor = mlp(now + config.latent_dim, config.actor_hidden, ACTION_DIM)
         elif arch == "lookback":
             self.lstm = nn.LSTM(self.actor_dim, config.lstm_hidden)
             self.actor = mlp(config.lstm_hidden, config.actor_hidden, ACTION_DIM)
@@ -180,7 +187,7 @@ class ActorCritic(nn.Module):
         if self.encoder is None:
             return None
         x = self.actor_norm(actor_obs)
-        return self.encoder(x[..., REL_DIM:])
+        return self.encoder(x[..., self.now_dim :])
 
     def actor_mean(self, actor_obs: Tensor, hidden=None, starts: Tensor | None = None):
         """One step: (mean (N, 2), new hidden). starts (N,) bool zeroes the LSTM state of
@@ -188,7 +195,8 @@ class ActorCritic(nn.Module):
         x = self.actor_norm(actor_obs)
         if self.lstm is None:
             if self.encoder is not None:
-                x = torch.cat((x[..., :REL_DIM], self.encoder(x[..., REL_DIM:])), -1)
+                now = self.now_dim
+                x = torch.cat((x[..., :now], self.encoder(x[..., now:])), -1)
             return self.actor(x), None
         if starts is not None:
             keep = (~starts).to(x.dtype).view(1, -1, 1)
@@ -218,14 +226,16 @@ class StudentNetConfig:
     latent_dim: int = 8
     obs_norm: bool = True
     angle: str = "heading"  # the relative angle it reads (learning.world.features.ANGLES)
+    depth_rays: int = 0  # the depth image's rays across the field of view it reads; 0: none
 
     def __post_init__(self) -> None:
         _check_net(self, ("latent_hidden", "policy_hidden"), ("lstm_hidden", "latent_dim"))
+        check_int("StudentNetConfig", "depth_rays", self.depth_rays, 0, 1024)
 
 
-def student_obs_dim(mode: str) -> int:
+def student_obs_dim(mode: str, rays: int = 0) -> int:
     """Per-step observation of the student (before the previous action is appended)."""
-    return REL_DIM if mode == "full" else REL_DIM + VAR_DIM + 1  # + detected flag
+    return (REL_DIM if mode == "full" else REL_DIM + VAR_DIM + 1) + rays  # + detected flag
 
 
 class Student(nn.Module):
@@ -237,7 +247,7 @@ class Student(nn.Module):
         super().__init__()
         self.mode = check_choice("Student", "mode", mode, ("full", "partial"))
         self.config = config
-        self.obs_dim = student_obs_dim(mode)
+        self.obs_dim = student_obs_dim(mode, config.depth_rays)
         self.in_dim = self.obs_dim + ACTION_DIM
         self.norm = EmpiricalNormalization(self.in_dim, config.obs_norm)
         self.lstm = nn.LSTM(self.in_dim, config.lstm_hidden)
@@ -247,6 +257,10 @@ class Student(nn.Module):
     def init_hidden(self, n: int, device=None) -> tuple[Tensor, Tensor]:
         h = torch.zeros(1, n, self.config.lstm_hidden, device=device)
         return (h, h.clone())
+
+    def observe(self, obs) -> Tensor:
+        """Its per-step observation of the world's Observation (features.student_obs)."""
+        return student_obs(self.mode, obs, self.config.angle, self.config.depth_rays)
 
     def step(self, inp: Tensor, hidden, starts: Tensor | None = None):
         """inp (N, obs + 2) -> (z_hat, action mean, hidden)."""

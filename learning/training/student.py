@@ -38,7 +38,7 @@ from learning.training import loop, presets
 from learning.training.teacher import load_teacher
 from learning.world.env import PursuitEvasionEnv, WorldConfig
 from learning.world.episodes import capture_stats
-from learning.world.features import ActionScale, student_obs
+from learning.world.features import ActionScale
 from learning.world.sensing import SensingConfig
 
 GAME_TEACHER = "game"  # the HJI game pursuer (learning.agents.game), instead of a checkpoint
@@ -203,14 +203,14 @@ class DaggerRollout:
         the student's) -> the chunk's inputs, episode starts, teacher labels (T, N, ...), the
         LSTM state it began with (h0); self.stats counts its episodes. grad: keep the
         student's forward with its graph as well (z_hat, a_hat), for a loss without replay."""
-        student, labels, env, mode = self.student, self.labels, self.env, self.student.mode
+        student, labels, env = self.student, self.labels, self.env
         obs, hidden, prev, starts = self.obs, self.hidden, self.prev, self.starts
         n = prev.shape[0]
         h0 = tuple(h.clone() for h in hidden)
         inputs, start_flags, a_teacher, z_teacher, z_hat, a_hat = [], [], [], [], [], []
         self.stats.begin()
         for _ in range(steps):
-            inp = torch.cat((student_obs(mode, obs, student.config.angle), prev), -1)
+            inp = torch.cat((student.observe(obs), prev), -1)
             if self.update_norm:
                 student.norm.update(inp)
             with torch.set_grad_enabled(grad):

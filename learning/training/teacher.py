@@ -108,7 +108,7 @@ def train(
             return probe(policy)
         return loop.greedy_eval(TeacherPursuer(policy), cfg, policy, cfg.eval_ics)
 
-    build = TeacherObs(cfg.arch, cfg.world(0).horizon_s, cfg.net.angle)
+    build = TeacherObs(cfg.arch, cfg.world(0).horizon_s, cfg.net.angle, cfg.net.obstacles)
     algo = PPORun(cfg, policy, build, kind="teacher", evaluate=evaluate,
                   on_grad_norms=on_grad_norms)  # fmt: skip
     return loop.run(algo, out, **run)

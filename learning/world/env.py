@@ -35,8 +35,15 @@ from core.unicycle import (
     wrap_angle_,
 )
 from evaders.base import Evader, EvaderObs, SamplePool, WorldSpec, as_indices
-from learning.world.obstacles import ObstacleConfig, Obstacles, cut_chords, kernels
-from learning.world.sensing import Detector, KalmanFilter, SensingConfig
+from learning.world.obstacles import (
+    DEPTH_REACH,
+    OBSTACLE_DIM,
+    ObstacleConfig,
+    Obstacles,
+    cut_chords,
+    kernels,
+)
+from learning.world.sensing import Detector, DetectorConfig, KalmanFilter, SensingConfig
 
 DTYPES = {"float32": torch.float32, "float64": torch.float64}
 
@@ -178,14 +185,17 @@ class Observation:
     (its odometry: where it started is the origin, facing +x), which a game played around
     fixed obstacles reads; pending: where commands are delayed (lag_delay = d), the d commands
     given and not yet acting (d, N, 2), oldest first, else None; cov: the full (N, 3, 3)
-    covariance, built on access.
+    covariance, built on access. near_obstacles(k) and depth(rays), what a learned pursuer
+    reads of the obstacles (privileged, and as a depth camera would see them), are computed by
+    the world on first access in a step.
     """
 
     __slots__ = ("rel", "step", "time_to_go", "future", "estimate", "var", "detected", "velocity",
-                 "pose", "pending")  # fmt: skip
+                 "pose", "pending", "world")  # fmt: skip
 
     def __init__(self, rel, step, time_to_go, future=None, estimate=None, var=None, detected=None,
-                 velocity=None, pose=None, pending=None):  # fmt: skip
+                 velocity=None, pose=None, pending=None, world=None):  # fmt: skip
+        self.world = world
         self.pending = pending
         self.pose = pose
         self.velocity = velocity
@@ -200,6 +210,16 @@ class Observation:
     @property
     def cov(self) -> Tensor | None:
         return None if self.var is None else torch.diag_embed(self.var)
+
+    def near_obstacles(self, k: int) -> Tensor:
+        """(N, k, 6) the k obstacles nearest the pursuer, in its frame (Obstacles.nearest):
+        [qx, qy, cx, cy, size, present], all zeros in the open field."""
+        return self.world.obstacle_features(k)
+
+    def depth(self, rays: int) -> Tensor:
+        """(N, rays) the depth image's row: along `rays` rays spread evenly across the
+        camera's field of view, the fraction of DEPTH_REACH clear of obstacles (1: nothing)."""
+        return self.world.depth_rays(rays)
 
 
 class _LagWeights:
@@ -296,6 +316,8 @@ class PursuitEvasionEnv:
         self._fut_scratch = torch.zeros(4, self.future_horizon, n, **kw) if k else None
         self._fut_xy = torch.zeros(self.future_horizon, 2, n, **kw) if k else None
         self._started = False
+        # what observations compute on access (obstacle features, depth), once per state
+        self._tick, self._per_step = 0, {}
         # called with the ids of finished environments just before an automatic reset
         # replaces their state (the Gymnasium adapter reads their final observation there)
         self.before_reset = None
@@ -376,6 +398,7 @@ class PursuitEvasionEnv:
             return Observation(
                 self.rel, self.step_count, self._ttg, self.future,
                 velocity=self.pursuer_velocity, pose=self.pursuer_state, pending=self.pending,
+                world=self,
             )  # fmt: skip
         return Observation(
             self.rel,
@@ -388,7 +411,37 @@ class PursuitEvasionEnv:
             self.pursuer_velocity,
             self.pursuer_state,
             self.pending,
+            self,
         )
+
+    def obstacle_features(self, k: int) -> Tensor:
+        """Observation.near_obstacles of the present state, computed once a step."""
+        return self._once(("near", k), lambda: self._near_obstacles(k))
+
+    def depth_rays(self, rays: int) -> Tensor:
+        """Observation.depth of the present state, computed once a step."""
+        return self._once(("depth", rays), lambda: self._depth(rays))
+
+    def _once(self, what, compute) -> Tensor:
+        got = self._per_step.get(what)
+        if got is None or got[0] != self._tick:
+            got = self._per_step[what] = (self._tick, compute())
+        return got[1]
+
+    def _near_obstacles(self, k: int) -> Tensor:
+        if self.obstacles is None:
+            return torch.zeros(self.n, k, OBSTACLE_DIM, device=self.device, dtype=self.dtype)
+        return self.obstacles.nearest(self._xp, self._yp, self._thp, k)
+
+    def _depth(self, rays: int) -> Tensor:
+        if self.obstacles is None:
+            return torch.ones(self.n, rays, device=self.device, dtype=self.dtype)
+        detector = self.sensing.detector if self.sensing is not None else DetectorConfig()
+        reach = min(detector.max_range, DEPTH_REACH)
+        half = detector.fov / 2
+        offsets = torch.linspace(-half, half, rays, device=self.device, dtype=self.dtype)
+        heading = self._thp + offsets.unsqueeze(1)  # (rays, N)
+        return self.obstacles.fan(self._xp, self._yp, heading, reach).T.contiguous()
 
     # ------------------------------------------------------------------ reset
     def _draw_spawns(self, k: int) -> tuple[Tensor, ...]:
@@ -410,6 +463,7 @@ class PursuitEvasionEnv:
         """Start new episodes in `ids` (all when None; an index tensor or a boolean mask) from
         `initial` (k, 3) relative evader states, or from fresh SPEC spawns. Returns the
         observation of the whole batch."""
+        self._tick += 1
         idx = as_indices(ids, self.n, self.device)
         self._reset_ids(idx, initial)
         if ids is None and self.config.stagger_start and not self._started:
@@ -480,6 +534,7 @@ class PursuitEvasionEnv:
         future), which stay stale: for a caller that reads the state, rewards and flags from
         the buffers itself (the Gymnasium adapter's fast path). relative=False also leaves
         rel stale (without sensing), for a caller that computes it from the poses."""
+        self._tick += 1
         cfg = self.config
         u = self.u
         self._up.copy_(action.T)

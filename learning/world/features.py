@@ -71,6 +71,13 @@ def future_features(future: Tensor, angle: str = "heading") -> Tensor:
     return rel_features(future, angle).flatten(1)
 
 
+def obstacle_features(obs, k: int) -> Tensor:
+    """The k nearest obstacles (Observation.near_obstacles) -> (N, 6 k), lengths / POS_SCALE
+    and the presence flag as it is (the teacher's privileged view of the layout)."""
+    near = obs.near_obstacles(k)
+    return torch.cat((near[..., :5] / POS_SCALE, near[..., 5:]), -1).flatten(1)
+
+
 def var_features(var: Tensor) -> Tensor:
     """Kalman covariance diagonal (N, 3) -> log-variance, which spans decades as a track ages."""
     return torch.log(var.clamp(min=1e-6))
@@ -92,39 +99,53 @@ class ActionScale:
         return ((u - self.centre) / self.half).clamp(-1.0, 1.0)
 
 
-def student_obs(mode: str, obs, angle: str = "heading") -> Tensor:
+def student_obs(mode: str, obs, angle: str = "heading", rays: int = 0) -> Tensor:
     """The student's per-step input: true relative state ("full"), or the Kalman mean, its
-    log-variance and the detection flag ("partial")."""
+    log-variance and the detection flag ("partial"); then, with rays, the row of a depth
+    image across the camera's field of view (Observation.depth), what an RGB-D camera shows
+    of the obstacles."""
     if mode == "full":
-        return rel_features(obs.rel, angle).float()
-    return torch.cat(
-        (
-            rel_features(obs.estimate, angle),
-            var_features(obs.var),
-            obs.detected.to(obs.estimate.dtype).unsqueeze(-1),
-        ),
-        -1,
-    ).float()
+        x = rel_features(obs.rel, angle)
+    else:
+        x = torch.cat(
+            (
+                rel_features(obs.estimate, angle),
+                var_features(obs.var),
+                obs.detected.to(obs.estimate.dtype).unsqueeze(-1),
+            ),
+            -1,
+        )
+    if rays:
+        x = torch.cat((x, obs.depth(rays).to(x.dtype)), -1)
+    return x.float()
 
 
 class TeacherObs:
-    """The actor and critic inputs of a teacher architecture from the world's Observation."""
+    """The actor and critic inputs of a teacher architecture from the world's Observation;
+    with obstacles = k, the k nearest obstacles' features follow the relative state in both
+    (privileged, as the future is)."""
 
-    def __init__(self, arch: str, horizon_s: float, angle: str = "heading"):
+    def __init__(self, arch: str, horizon_s: float, angle: str = "heading", obstacles: int = 0):
         self.arch, self.horizon_s, self.angle = arch, horizon_s, angle
+        self.obstacles = obstacles
+
+    def _now(self, obs) -> Tensor:
+        rel = rel_features(obs.rel, self.angle)
+        if not self.obstacles:
+            return rel
+        return torch.cat((rel, obstacle_features(obs, self.obstacles).to(rel.dtype)), -1)
 
     def actor(self, obs, prev_action: Tensor | None = None) -> Tensor:
-        rel = rel_features(obs.rel, self.angle)
+        now = self._now(obs)
         if self.arch == "lookahead":
-            return torch.cat((rel, future_features(obs.future, self.angle)), -1)
+            return torch.cat((now, future_features(obs.future, self.angle)), -1)
         if self.arch == "lookback":
-            return torch.cat((rel, prev_action), -1)
-        return rel
+            return torch.cat((now, prev_action.to(now.dtype)), -1)
+        return now
 
     def critic(self, obs, prev_action: Tensor | None = None) -> Tensor:
         ttg = (obs.time_to_go / self.horizon_s).unsqueeze(-1).to(obs.rel.dtype)
-        a = self.angle
-        return torch.cat((rel_features(obs.rel, a), future_features(obs.future, a), ttg), -1)
+        return torch.cat((self._now(obs), future_features(obs.future, self.angle), ttg), -1)
 
 
 class PartialObs:

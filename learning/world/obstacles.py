@@ -42,6 +42,10 @@ PARKED = 1e6
 #: how far short of an obstacle a blocked motion stops [m]
 STOP_SHORT = 1e-3
 _TRIES = 16
+#: features per obstacle that Obstacles.nearest gives: [qx, qy, cx, cy, size, present]
+OBSTACLE_DIM = 6
+#: [m] how far a depth ray reaches (Observation.depth): the ZED 2's depth range is 0.3-20 m
+DEPTH_REACH = 20.0
 
 
 @dataclass(frozen=True)
@@ -263,6 +267,48 @@ class Obstacles:
             hit = (enter <= leave) & (leave >= 0) & (enter <= 1) & (b[2] > 0)
             t = torch.minimum(t, torch.where(hit, enter.clamp(min=0), 1.0).amin(-2))
         return t
+
+    def nearest(self, x: Tensor, y: Tensor, theta: Tensor, k: int) -> Tensor:
+        """The k obstacles nearest each point (x, y) (N,) of its environment, as the body
+        frame of heading theta sees them: (N, k, 6) = [qx, qy, cx, cy, size, present] with q
+        the obstacle's nearest point, c its centre (both relative, in that frame), size its
+        bounding radius, nearest first. Slots that are empty, or missing where the layout has
+        fewer than k obstacles, are all zeros (present = 0). Lengths are in metres."""
+        offsets, clear, size = [], [], []
+        c, b = self.circles, self.boxes
+        if c.shape[1]:
+            dx, dy = c[0] - x, c[1] - y
+            dist = torch.hypot(dx, dy).clamp(min=1e-9)
+            toward = 1 - c[2] / dist  # the circle's point nearest the agent
+            offsets.append(torch.stack((dx * toward, dy * toward, dx, dy)))
+            clear.append(dist - c[2])
+            size.append(c[2])
+        if b.shape[1]:
+            dx, dy = b[0] - x, b[1] - y
+            # the box's point nearest the agent: the agent clamped into the box
+            qx = torch.maximum(b[0] - b[2], torch.minimum(x, b[0] + b[2])) - x
+            qy = torch.maximum(b[1] - b[3], torch.minimum(y, b[1] + b[3])) - y
+            offsets.append(torch.stack((qx, qy, dx, dy)))
+            clear.append(torch.hypot(qx, qy))
+            size.append(torch.hypot(b[2], b[3]))
+        if not offsets:
+            return x.new_zeros(x.shape[0], k, 6)
+        off, clear, size = torch.cat(offsets, 1), torch.cat(clear), torch.cat(size)  # (4, S, N)
+        present = (size > 0) & (off[2].abs() < PARKED / 2)
+        clear = torch.where(present, clear, math.inf)
+        m = min(k, clear.shape[0])
+        order = clear.topk(m, dim=0, largest=False).indices  # (m, N)
+        off = off.gather(1, order.expand(4, -1, -1))
+        size, present = size.gather(0, order), present.gather(0, order)
+        cos, sin = torch.cos(theta), torch.sin(theta)
+        bx, by = off[0::2], off[1::2]  # (2, m, N): q and c
+        fx, fy = cos * bx + sin * by, cos * by - sin * bx
+        keep = present.to(x.dtype)
+        feats = torch.stack((fx[0], fy[0], fx[1], fy[1], size, torch.ones_like(size)), -1)
+        feats = (feats * keep.unsqueeze(-1)).transpose(0, 1)  # (N, m, 6)
+        if m < k:
+            feats = torch.cat((feats, feats.new_zeros(x.shape[0], k - m, 6)), 1)
+        return feats
 
     def fan(self, x: Tensor, y: Tensor, heading: Tensor, reach: float, envs: Tensor | None = None,
             fused: bool = True) -> Tensor:  # fmt: skip
