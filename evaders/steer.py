@@ -25,9 +25,13 @@ TURNS = 9
 
 
 def steer_clear(obstacles, state: Tensor, u: Tensor, limits: UnicycleLimits, dt: float,
-                lookahead: float = LOOKAHEAD_S, turns: int = TURNS) -> Tensor:  # fmt: skip
+                lookahead: float = LOOKAHEAD_S, turns: int = TURNS,
+                fused: bool = True) -> Tensor:  # fmt: skip
     """The commands u (N, 2) of evaders at states (N, 3), turned where the ray ahead is
-    blocked; only those environments cast the other turns' rays (Obstacles.fan)."""
+    blocked; only those environments cast the other turns' rays (Obstacles.fan). fused: the
+    world's compiled loop where it has one (steer_plan of one step), the same choices."""
+    if fused:
+        return steer_plan(obstacles, state, u[:, None], limits, dt, lookahead, turns)[:, 0]
     reach = limits.v_max * lookahead
     x, y, theta, w = state[:, 0], state[:, 1], state[:, 2], u[:, 1]
     ahead = obstacles.fan(x, y, (theta + w * dt)[None], reach)[0]
@@ -45,12 +49,20 @@ def steer_clear(obstacles, state: Tensor, u: Tensor, limits: UnicycleLimits, dt:
     return out
 
 
-def steer_plan(obstacles, state: Tensor, plan: Tensor, limits: UnicycleLimits, dt: float) -> Tensor:
+def steer_plan(obstacles, state: Tensor, plan: Tensor, limits: UnicycleLimits, dt: float,
+               lookahead: float = LOOKAHEAD_S, turns: int = TURNS) -> Tensor:  # fmt: skip
     """A drawn plan (N, n, 2) as `steer_clear` will fly it from states (N, 3): step by step,
-    each command filtered at the state the filtered ones before it reach."""
+    each command filtered at the state the filtered ones before it reach; in the world's
+    compiled loop over environments where it has one (learning.world.obstacles.steered_plan)."""
+    steered = getattr(type(obstacles), "steered_plan", None)
+    if steered is not None:
+        grid = torch.linspace(limits.w[0], limits.w[1], turns, dtype=plan.dtype)
+        out = steered(obstacles, state, plan, grid, limits.v_max * lookahead, dt)
+        if out is not None:
+            return out
     out = []
     for k in range(plan.shape[1]):  # a loop over the horizon, never over environments
-        u = steer_clear(obstacles, state, plan[:, k], limits, dt)
+        u = steer_clear(obstacles, state, plan[:, k], limits, dt, lookahead, turns, fused=False)
         out.append(u)
         state = arc_step(state, u, dt)
     return torch.stack(out, 1)

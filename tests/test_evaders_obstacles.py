@@ -12,6 +12,7 @@ import torch
 
 from core.unicycle import UnicycleLimits, arc_step, track_velocity
 from evaders.game import flee_radially
+from evaders.steer import steer_clear, steer_plan
 from learning.eval.evaluate import evaluate
 from learning.world.env import PursuitEvasionEnv, WorldConfig
 from studies.obstacles import live_steps
@@ -120,3 +121,29 @@ def test_the_hiding_evader_stays_out_of_sight_longer(layout):
         caught[e] = np.isfinite(t).mean()
     assert caught["hiding"] < 0.7 * caught["random"], caught
     assert seen["hiding"] < 0.85 * seen["random"], seen
+
+
+@pytest.mark.parametrize("layout", ["random", "pillars", "corridor"])
+def test_the_compiled_steering_makes_the_torch_loops_choices(layout):
+    """steer_plan in the world's one compiled loop against its torch loop over the horizon
+    (an obstacles object with only the ray fan), on plans that meet obstacles."""
+    obstacles = {"layout": layout, **({"density": 0.2} if layout == "random" else {})}
+    env = PursuitEvasionEnv(WorldConfig(num_envs=N, obstacles=obstacles, seed=3), "random")
+    env.reset()
+    g = torch.Generator().manual_seed(0)
+    plan = torch.rand(N, 8, 2, generator=g) * torch.tensor([2.5, 4.0]) - torch.tensor([0, 2.0])
+    state, limits = env.evader_obs().evader, env.config.evader
+
+    class RaysOnly:
+        fan = env.obstacles.fan
+
+    fused = steer_plan(env.obstacles, state, plan, limits, env.config.dt)
+    loop = steer_plan(RaysOnly(), state, plan, limits, env.config.dt)
+    assert bool((fused != plan).any()), "some commands are steered"
+    torch.testing.assert_close(fused, loop, atol=1e-5, rtol=0)
+    one = steer_clear(env.obstacles, state, plan[:, 0], limits, env.config.dt)
+    torch.testing.assert_close(one, fused[:, 0])
+    torch.testing.assert_close(
+        steer_clear(env.obstacles, state, plan[:, 0], limits, env.config.dt, fused=False), one,
+        atol=1e-5, rtol=0,
+    )  # fmt: skip

@@ -310,6 +310,22 @@ class Obstacles:
             feats = torch.cat((feats, feats.new_zeros(x.shape[0], k - m, 6)), 1)
         return feats
 
+    def steered_plan(self, state: Tensor, plan: Tensor, grid: Tensor, reach: float,
+                     dt: float) -> Tensor | None:  # fmt: skip
+        """evaders.steer.steer_plan of plans (N, n, 2) from states (N, 3), its turns `grid`
+        and its rays `reach` long, in one compiled loop over the environments (in torch it
+        costs about two ray fans and 40 kernels a step, which the privileged future pays for
+        every step of its horizon), or None off the CPU or without numba. Its arithmetic is
+        float64 whatever the world's dtype: a ray that grazes an obstacle to round-off may
+        decide otherwise than torch's would."""
+        if state.device.type != "cpu" or kernels() is None:
+            return None
+        out = np.empty(tuple(plan.shape), np.float64)
+        kernels()[3](state.T.double().contiguous().numpy(), plan.double().contiguous().numpy(),
+                     grid.double().numpy(), float(reach), float(dt), self.circles.numpy(),
+                     self.boxes.numpy(), out)  # fmt: skip
+        return torch.from_numpy(out).to(plan.dtype)
+
     def fan(self, x: Tensor, y: Tensor, heading: Tensor, reach: float, envs: Tensor | None = None,
             fused: bool = True) -> Tensor:  # fmt: skip
         """first_hit of K rays per point, `reach` long from (x, y) (n,) along heading (K, n):
@@ -481,9 +497,42 @@ def _fan_kernel(x, y, heading, reach, circles, boxes, envs, out):
                              e, 0.0)[0]  # fmt: skip
 
 
+def _steer_kernel(state, plan, grid, reach, dt, circles, boxes, out):
+    """evaders.steer.steer_plan, one environment at a time: out (N, n, 2) the plan (N, n, 2)
+    flown from state (3, N), each command kept while the ray ahead is clear, else the turn
+    of [command, *grid] whose ray runs clear the longest (ties: nearest the command, then the
+    first), at the speed times the share clear; the state follows by exact arcs."""
+    two_pi = 2.0 * math.pi
+    for e in range(plan.shape[0]):
+        x, y, th = float(state[0, e]), float(state[1, e]), float(state[2, e])
+        for k in range(plan.shape[1]):
+            v, w = float(plan[e, k, 0]), float(plan[e, k, 1])
+            h = th + w * dt
+            ahead = _hit(x, y, reach * math.cos(h), reach * math.sin(h), circles, boxes, e,
+                         0.0)[0]  # fmt: skip
+            if ahead < 1.0:
+                best_w, best_free, best = w, ahead, ahead
+                for j in range(grid.shape[0]):
+                    wj = float(grid[j])
+                    hj = th + wj * dt
+                    free = _hit(x, y, reach * math.cos(hj), reach * math.sin(hj), circles,
+                                boxes, e, 0.0)[0]  # fmt: skip
+                    score = free - 1e-3 * abs(wj - w)
+                    if score > best:
+                        best_w, best_free, best = wj, free, score
+                w, v = best_w, v * best_free
+            out[e, k, 0], out[e, k, 1] = v, w
+            half = 0.5 * dt * w
+            chord = v * dt * (math.sin(half) / half if half != 0.0 else 1.0)
+            x += chord * math.cos(th + half)
+            y += chord * math.sin(th + half)
+            th += 2.0 * half
+            th -= two_pi * math.floor((th + math.pi) / two_pi)
+
+
 @functools.cache
 def kernels() -> tuple | None:
-    """(obstruct, place, fan) compiled by numba on first use (cached on disk), or None
+    """(obstruct, place, fan, steer) compiled by numba on first use (cached on disk), or None
     without numba: the world imports numba only where it has obstacles."""
     try:
         import numba
@@ -493,4 +542,6 @@ def kernels() -> tuple | None:
     global _hit, _near
     _hit = numba.njit(inline="always", **opts)(_hit)
     _near = numba.njit(inline="always", **opts)(_near)
-    return tuple(numba.njit(**opts)(k) for k in (_obstruct_kernel, _place, _fan_kernel))
+    return tuple(
+        numba.njit(**opts)(k) for k in (_obstruct_kernel, _place, _fan_kernel, _steer_kernel)
+    )
