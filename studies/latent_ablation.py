@@ -239,6 +239,8 @@ def measures(ds, histories: dict, seeds: list[int], capture_level: float) -> dic
         "lookahead_steps_to_level": la,
         "steps_to_reward_level": by_reward,
         "final_reward": rew,
+        # the training budget each run was read at: its last row's env steps
+        "budget": {a: [histories[a][s][-1]["env_steps"] for s in seeds] for a in ARCH_LABELS},
         "c1_speedup": ratio(lb, la, la_reached),
         "c1_teacher_speedup": ratio(lb, teacher, teacher_reached),
         "c1_reward_speedup": ratio(
@@ -269,6 +271,14 @@ def claims(m: dict, capture_level: float) -> list[Claim]:
     by_reward = interval(m["c1_reward_speedup"])
     la, lb = m["final_reward"]["lookahead-teacher"], m["final_reward"]["lookback"]
     reward = interval([x - y for x, y in zip(la, lb, strict=True)])
+    spent = {a: sorted(set(m["budget"][a])) for a in ("lookahead-teacher", "lookback")}
+    if spent["lookahead-teacher"] == spent["lookback"] and len(spent["lookback"]) == 1:
+        budget = f"at the common budget of {spent['lookback'][0]:.3g} env steps each"
+    else:
+        budget = "at their budgets of " + " and ".join(
+            f"{'-'.join(f'{x:.3g}' for x in sorted({min(v), max(v)}))} env steps ({a})"
+            for a, v in spent.items()
+        )  # fmt: skip
     fa, fr = m["filled"]["lookahead"], m["filled"]["reactive"]
     c2 = resample(lambda a, r: float(a.mean() / r.mean()), fa, fr)
     return [
@@ -284,7 +294,7 @@ def claims(m: dict, capture_level: float) -> list[Claim]:
               f"(mean of {REWARD_SMOOTH} rows): {fmt(by_reward)}",
               "lookback / lookahead-teacher env steps to a reward level", by_reward),
         judge("C1 reward", "lookahead converges to a higher reward than lookback",
-              f"final reward lookahead teacher {fmt(interval(la), 1)} vs lookback "
+              f"final reward {budget}: lookahead teacher {fmt(interval(la), 1)} vs lookback "
               f"{fmt(interval(lb), 1)}", "final reward, lookahead teacher - lookback", reward),
         judge("C2", "future supervision quarters the capture time vs reactive (ratio ~0.25)",
               f"lookahead / reactive mean time-to-capture: {fmt(c2)}",
