@@ -19,7 +19,7 @@ from unittest import mock
 
 from core.atomic import write_text
 from learning.cli import OneLineParser
-from learning.variants import OPEN_FIELD, VARIANTS
+from learning.variants import OPEN_FIELD
 from studies import pipeline
 
 STUDIES = ("train_vs_test_matrix", "distillation", "adaptation", "direct_ppo", "latent_ablation")
@@ -54,7 +54,7 @@ def all_keys(presets: list[str], scratch: Path) -> dict[str, dict[str, str]]:
         main = importlib.import_module(f"studies.{study}").main
         option = "--variants" if study == "claims" else "--variant"
         for preset in presets:
-            for variant in OPEN_FIELD if study == "claims" else VARIANTS:
+            for variant in OPEN_FIELD:  # the others' plans refuse the game's stages
                 stages = planned(main, ["--preset", preset, option, variant, *where])
                 out[f"{study}/{preset}/{variant}"] = _keyed(stages)
     return out

@@ -16,6 +16,7 @@ The game "teacher" is the HJI game pursuer itself (no training); its students le
 
 from __future__ import annotations
 
+from core.value_tube import game_layout
 from learning.training.student import StudentConfig
 from learning.training.teacher import TeacherConfig
 from learning.variants import run_values
@@ -53,7 +54,9 @@ class Plan:
         self.variant = v = preset.get("variant") or {}
         self.world, self.kalman = dict(v.get("world", {})), dict(v.get("kalman", {}))
         self.evader_params = dict(v.get("evaders", {}))
-        lags = WorldConfig(**self.world).lag is not None  # the 5-D game of its lag model
+        world = WorldConfig(**self.world)
+        self.obstacles = world.obstacles
+        lags = world.lag is not None  # the 5-D game of its lag model
         self.game = {**preset["game"], **preset.get("lag_game", {})} if lags else preset["game"]
         self.stages: dict[str, Stage] = {}
         self.add(Stage("tube", S + "tube", {"game": self.game, **self._world_part()}))
@@ -68,6 +71,12 @@ class Plan:
                 f"{dict(planned.config)} and {stage.run} with {dict(stage.config)}"
             )
         return stage.name
+
+    def _game_here(self, what: str) -> None:
+        """Refuse, while planning, a stage that plays the game (its agents, its oracle) in a
+        world whose obstacles have no solved game: before anything trains, not when the stage
+        that needs it runs."""
+        game_layout(self.obstacles, f"{what}, in the variant {self.variant.get('name', 'ideal')!r}")
 
     def _world_part(self) -> dict:
         return {"world": self.world} if self.world else {}
@@ -113,6 +122,8 @@ class Plan:
         return self.add(Stage(f"marl/s{seed}", S + "marl", {"values": values}, needs))
 
     def student(self, evader: str, mode: str, seed: int) -> str:
+        if evader == "game":
+            self._game_here("the student of the game pursuer")
         name, over = self.p["student"]
         values = StudentConfig.preset_values(name, **over)
         values = run_values(values, "student", self.variant, sensing=mode == "partial")
@@ -133,6 +144,8 @@ class Plan:
         )
 
     def _eval(self, name: str, pursuers: list[dict], needs: dict, evaders, seed: int | None) -> str:
+        if "game" in evaders or any(p.get("name") == "game" for p in pursuers):
+            self._game_here(f"{name}: the game agents")
         needs = {"tube": "tube", **needs}
         if "marl" in evaders:
             needs["marl"] = self.marl(seed)
@@ -175,6 +188,7 @@ class Plan:
         return {s: [] for s in seeds}, [self.eval_reference(evaders)]
 
     def oracles(self, evaders=TEST_EVADERS) -> str:
+        self._game_here("the oracles")
         planned = [e for e in evaders if e in ("random", "dubins")]  # the non-reactive ones
         cfg = {"evaders": planned, "ics": self.p["ics"], **self._common()}  # true state
         cfg.update(self._evaders(planned))

@@ -151,3 +151,26 @@ def test_a_teacher_and_student_trained_among_obstacles_play_from_their_checkpoin
         for u in (teacher.act(obs), student.act(obs)):
             assert u.shape == (16, 2) and bool(torch.isfinite(u).all())
         obs = env.step(student.act(obs))[0]
+
+
+def test_the_studies_that_need_the_game_refuse_the_obstacles_variant_before_training(
+    tmp_path, capsys
+):
+    from learning.variants import variant
+    from studies import claims, train_vs_test_matrix
+    from studies.cli import preset_of
+    from studies.plan import Plan
+
+    where = ["--cache", str(tmp_path / "cache"), "--out", str(tmp_path / "out")]
+    assert train_vs_test_matrix.main(["--preset", "smoke", "--variant", "obstacles", *where]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no game is solved around the obstacles of the 'random'" in err
+    assert claims.main(["--preset", "smoke", "--variants", "obstacles", *where]) == 2
+    assert "the claims are measured in the open field" in capsys.readouterr().err
+    assert not (tmp_path / "cache").exists()  # nothing ran
+    # what studies.obstacles trains there needs no game
+    plan = Plan(dict(preset_of("smoke"), size="smoke", variant=variant("obstacles").data()))
+    plan.student("random", "partial", 0)
+    teacher = plan.stages["teacher/random/s0"].config["values"]
+    assert teacher["net"]["obstacles"] == 4 and teacher["world_overrides"]["obstacles"]
+    assert plan.stages["student/partial-random/s0"].config["values"]["net"]["depth_rays"] == 16

@@ -10,13 +10,11 @@ from studies.plan import Plan
 
 def test_the_keys_of_every_study_and_variant_are_planned_not_run(tmp_path):
     got = keys.all_keys(["smoke"], tmp_path)
-    open_field = ("ideal", "legged", "blind", "release", "paper")
     assert set(got) == {
         f"{s}/smoke/{v}"
-        for s, variants in [*((s, (*open_field, "obstacles")) for s in keys.STUDIES),
-                            ("claims", open_field)]
-        for v in variants
-    }  # fmt: skip
+        for s in (*keys.STUDIES, "claims")
+        for v in ("ideal", "legged", "blind", "release", "paper")
+    }
     assert not (tmp_path / "cache").exists() and not (tmp_path / "out").exists()  # nothing ran
     # the main job's keys are those its own plan gives
     plan = Plan(dict(preset_of("smoke"), size="smoke", variant={}))
