@@ -279,11 +279,11 @@ def learned_verdicts(rows, oracle) -> list[str]:
             + ("Yes." if search else "No.") + " search.png replays it against the hiding "
             "evader among the pillars."
         )  # fmt: skip
-    dense = sorted((r["density"], r) for r in rows if r["pursuer"] == STUDENT
-                   and r["evader"] == "random" and r["occlusion"]
-                   and np.isfinite(r["density"]) and r["density"] > 0)  # fmt: skip
+    dense = [r for r in rows if r["pursuer"] == STUDENT and r["evader"] == "random"
+             and r["occlusion"] and np.isfinite(r["density"]) and r["density"] > 0]  # fmt: skip
     if dense:
-        d, r = dense[-1]
+        r = max(dense, key=lambda r: r["density"])
+        d = r["density"]
         ok = r["capture_rate"] >= 0.90
         out.append(
             f"- **The partial student on the densest random layouts** (density {d:g}, "

@@ -201,6 +201,9 @@ class Plan:
         rate) in ROBOT_UPDATES updates, a probe after each."""
         from learning.training.finetune import FinetuneConfig
 
+        if new_evader == "game":
+            self._game_here("finetuning against the game evader")
+
         name, over = self.p["finetune"]
         values = FinetuneConfig.preset_values(name, **over)  # its world is its student's
         values.update(seed=seed, evader=new_evader, eval_ics=self.p["ics"])
@@ -235,6 +238,9 @@ class Plan:
 
     def direct_ppo(self, seed: int, evader: str = "random") -> str:
         from learning.training.direct_ppo import DirectPPOConfig
+
+        if evader == "game":
+            self._game_here("direct PPO against the game evader")
 
         name, over = self.p["direct_ppo"]
         values = DirectPPOConfig.preset_values(name, **over)

@@ -174,3 +174,38 @@ def test_the_studies_that_need_the_game_refuse_the_obstacles_variant_before_trai
     teacher = plan.stages["teacher/random/s0"].config["values"]
     assert teacher["net"]["obstacles"] == 4 and teacher["world_overrides"]["obstacles"]
     assert plan.stages["student/partial-random/s0"].config["values"]["net"]["depth_rays"] == 16
+
+
+def test_what_a_reset_hook_reads_is_not_served_after_the_reset():
+    cfg = WorldConfig(num_envs=N, obstacles=DENSE, seed=6, episode_steps=3)
+    env = PursuitEvasionEnv(cfg, "random", sensing=SensingConfig())
+    env.reset()
+    seen = []
+    env.before_reset = lambda ids: seen.append(env.observation().near_obstacles(2).clone())
+    for _ in range(3):  # the third step ends every episode: new spawns and layouts
+        obs = env.step(torch.ones(N, 2))[0]
+    assert seen, "the hook ran"
+    fresh = env.obstacles.nearest(env.pose[0, 0], env.pose[1, 0], env.pose[2, 0], 2)
+    torch.testing.assert_close(obs.near_obstacles(2), fresh)
+    assert not torch.allclose(seen[-1], fresh)
+
+
+def test_one_depth_ray_looks_along_the_axis_and_a_short_camera_sees_no_further():
+    from learning.world.sensing import DetectorConfig
+
+    short = SensingConfig(detector=DetectorConfig(max_range=5.0))
+    env = PursuitEvasionEnv(WorldConfig(num_envs=N, obstacles=DENSE, seed=5), "random",
+                            sensing=short)  # fmt: skip
+    obs = env.reset()
+    x, y, th = env.pose[0, 0], env.pose[1, 0], env.pose[2, 0]
+    ends = (x + DEPTH_REACH * torch.cos(th), y + DEPTH_REACH * torch.sin(th))
+    axis = env.obstacles.first_hit(x, y, *ends).clamp(max=5.0 / DEPTH_REACH)
+    torch.testing.assert_close(obs.depth(1)[:, 0], axis, atol=1e-5, rtol=0)
+    assert float(obs.depth(9).max()) == pytest.approx(5.0 / DEPTH_REACH)
+
+
+def test_the_robot_controller_refuses_a_student_that_reads_depth():
+    from learning.deploy.controller import StudentStep
+
+    with pytest.raises(ValueError, match="depth rays"):
+        StudentStep(Student("partial", StudentNetConfig(depth_rays=4)), WorldConfig())

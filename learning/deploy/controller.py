@@ -33,6 +33,11 @@ class StudentStep(nn.Module):
         super().__init__()
         if student.mode != "partial":
             raise ValueError("only a partial-observation student runs on a robot")
+        if student.config.depth_rays:
+            raise ValueError(
+                f"this student reads {student.config.depth_rays} depth rays (trained among "
+                "obstacles); the robot controller feeds it the filter alone, no depth image"
+            )
         self.student = student.eval()
         lim = world.pursuer
         lo, hi = torch.tensor([lim.v[0], lim.w[0]]), torch.tensor([lim.v[1], lim.w[1]])

@@ -437,11 +437,12 @@ class PursuitEvasionEnv:
         if self.obstacles is None:
             return torch.ones(self.n, rays, device=self.device, dtype=self.dtype)
         detector = self.sensing.detector if self.sensing is not None else DetectorConfig()
-        reach = min(detector.max_range, DEPTH_REACH)
-        half = detector.fov / 2
+        half = detector.fov / 2 if rays > 1 else 0.0  # one ray looks along the axis
         offsets = torch.linspace(-half, half, rays, device=self.device, dtype=self.dtype)
         heading = self._thp + offsets.unsqueeze(1)  # (rays, N)
-        return self.obstacles.fan(self._xp, self._yp, heading, reach).T.contiguous()
+        clear = self.obstacles.fan(self._xp, self._yp, heading, DEPTH_REACH).T
+        # a camera of shorter range sees nothing beyond it: the same units, cut there
+        return clear.clamp(max=min(detector.max_range / DEPTH_REACH, 1.0)).contiguous()
 
     # ------------------------------------------------------------------ reset
     def _draw_spawns(self, k: int) -> tuple[Tensor, ...]:
@@ -463,7 +464,6 @@ class PursuitEvasionEnv:
         """Start new episodes in `ids` (all when None; an index tensor or a boolean mask) from
         `initial` (k, 3) relative evader states, or from fresh SPEC spawns. Returns the
         observation of the whole batch."""
-        self._tick += 1
         idx = as_indices(ids, self.n, self.device)
         self._reset_ids(idx, initial)
         if ids is None and self.config.stagger_start and not self._started:
@@ -483,6 +483,7 @@ class PursuitEvasionEnv:
         return self.observation()
 
     def _reset_ids(self, idx: Tensor, initial: Tensor | None = None) -> None:
+        self._tick += 1  # what a before_reset hook read of the old state is stale now
         k = idx.numel()
         layout = None
         if initial is None:

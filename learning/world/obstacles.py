@@ -320,6 +320,9 @@ class Obstacles:
         decide otherwise than torch's would."""
         if state.device.type != "cpu" or kernels() is None:
             return None
+        if plan.shape[0] != self.circles.shape[2]:  # row e is environment e's layout
+            raise ValueError(f"steered_plan: {plan.shape[0]} plans for {self.circles.shape[2]} "
+                             "environments")  # fmt: skip
         out = np.empty(tuple(plan.shape), np.float64)
         kernels()[3](state.T.double().contiguous().numpy(), plan.double().contiguous().numpy(),
                      grid.double().numpy(), float(reach), float(dt), self.circles.numpy(),
