@@ -368,9 +368,10 @@ def _commands(action, n: int) -> np.ndarray:
 
 
 def _rows(obs, idx):
-    """The observation of some environments only."""
+    """The observation of some environments only; without its world, whose readings on
+    access (obstacles, depth) are of every environment."""
     pick = lambda x: None if x is None else x[idx]  # noqa: E731
-    return type(obs)(*(pick(getattr(obs, k)) for k in type(obs).__slots__))
+    return type(obs)(*(pick(getattr(obs, k)) for k in type(obs).__slots__ if k != "world"))
 
 
 def _labels(evader) -> dict:

@@ -214,12 +214,18 @@ class Observation:
     def near_obstacles(self, k: int) -> Tensor:
         """(N, k, 6) the k obstacles nearest the pursuer, in its frame (Obstacles.nearest):
         [qx, qy, cx, cy, size, present], all zeros in the open field."""
-        return self.world.obstacle_features(k)
+        return self._world("near_obstacles").obstacle_features(k)
 
     def depth(self, rays: int) -> Tensor:
         """(N, rays) the depth image's row: along `rays` rays spread evenly across the
         camera's field of view, the fraction of DEPTH_REACH clear of obstacles (1: nothing)."""
-        return self.world.depth_rays(rays)
+        return self._world("depth").depth_rays(rays)
+
+    def _world(self, what: str):
+        if self.world is None:
+            raise ValueError(f"Observation.{what}: this observation has no world to read it "
+                             "from (a subset of its rows: read the whole batch's)")  # fmt: skip
+        return self.world
 
 
 class _LagWeights:
