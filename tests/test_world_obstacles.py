@@ -177,6 +177,8 @@ def test_the_open_world_is_unchanged_and_obstacles_are_a_world_option():
     [
         ("forest", "layout"),
         ({"layout": "random", "density": 0.9}, "density"),
+        ({"layout": "random", "density": [0.2, 0.1]}, "density"),
+        ({"layout": "random", "density": [0, 0]}, "density"),
         ({"layout": "random", "circles": 0, "boxes": 0}, "circles \\+ boxes"),
         ({"lyout": "room"}, "unknown fields lyout"),
         (5, "must be a layout name"),
@@ -201,7 +203,8 @@ def test_an_evader_behind_a_wall_is_hidden_and_seen_once_clear():
     assert np.array_equal(env.detector.visible.numpy(), [False, True])
 
 
-@pytest.mark.parametrize("config", [ObstacleConfig(), ObstacleConfig(density=0.3, boxes=6)])
+@pytest.mark.parametrize("config", [ObstacleConfig(), ObstacleConfig(density=0.3, boxes=6),
+                                    ObstacleConfig(density=(0.0, 0.3))])  # fmt: skip
 def test_the_fused_placement_is_the_torch_one(config):
     """Random layouts: the numba loop and the torch ops place the same obstacles from the
     same draws (the dense config leaves slots empty: no room after every try)."""
@@ -336,3 +339,20 @@ def test_the_fused_ray_fan_is_first_hit(layout):
     torch.testing.assert_close(part, fused[:, some])
     torch.testing.assert_close(env.obstacles.fan(x, y, heading, 2.5, fused=False), fused,
                                atol=1e-5, rtol=0)  # fmt: skip
+
+
+def test_a_density_range_draws_each_episodes_coverage():
+    """density [lo, hi]: each layout covers about its own draw of it, a number does not vary."""
+    ev = torch.rand(2, 2000, generator=torch.Generator().manual_seed(1)) * 8 - 4
+    covered = {}
+    for density in (0.1, (0.0, 0.2)):
+        ob = Obstacles(ObstacleConfig(density=density), 1, device="cpu", dtype=torch.float64,
+                       generator=torch.Generator().manual_seed(3))  # fmt: skip
+        c, b = ob.sample(ev)
+        area = (math.pi * c[2] ** 2).sum(0) + (4 * b[2] * b[3]).sum(0)
+        covered[density] = (area / 16.0**2).numpy()
+    fixed, drawn = covered[0.1], covered[(0.0, 0.2)]
+    assert abs(fixed.mean() - 0.1) < 0.02 and abs(drawn.mean() - 0.1) < 0.02
+    assert drawn.std() > 3 * fixed.std()  # the slots' own sizes vary too
+    assert drawn.min() < 0.02 and drawn.max() > 0.18
+    assert WorldConfig(obstacles={"density": [0.0, 0.2]}).obstacles.density == (0.0, 0.2)

@@ -18,7 +18,9 @@ evader would hit one.
 Layouts (ObstacleConfig.layout):
 - "random": `circles` + `boxes` obstacles, centres uniform in the arena [-extent, extent]^2,
   sized so that they cover about `density` of it, each `min_gap` clear of the others and of
-  both spawn points (a slot with no room after 16 tries stays empty);
+  both spawn points (a slot with no room after 16 tries stays empty); a density [lo, hi]
+  draws each episode's uniformly from that range, so a policy trained on it meets sparse
+  and crowded layouts alike;
 - the named layouts of core.layouts: "pillars", "corridor" and "room".
 On the named layouts the evader's spawns are redrawn until they are `min_gap` clear.
 """
@@ -33,7 +35,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from core.checks import ConfigError, check_choice, check_int, check_number
+from core.checks import ConfigError, check_choice, check_int, check_interval, check_number
 from core.layouts import NAMED, named
 
 LAYOUTS = ("random", *NAMED)
@@ -53,7 +55,8 @@ class ObstacleConfig:
     layout: str = "random"
     circles: int = 4  # random layout: circle slots
     boxes: int = 4  # random layout: box slots
-    density: float = 0.05  # random layout: about this fraction of the arena is covered
+    # random layout: about this fraction of the arena is covered; [lo, hi]: per episode
+    density: float | tuple[float, float] = 0.05
     extent: float = 8.0  # [m] random layout: the arena is [-extent, extent]^2
     min_gap: float = 0.5  # [m] between obstacles, and between an obstacle and a spawn point
     occlusion: bool = True  # the camera needs a clear line of sight
@@ -65,7 +68,13 @@ class ObstacleConfig:
         check_int(c, "boxes", self.boxes, 0, 256)
         if self.layout == "random" and self.circles + self.boxes == 0:
             raise ConfigError(f"{c}: a random layout needs circles + boxes >= 1")
-        check_number(c, "density", self.density, 0.0, 0.5, lo_open=True)
+        if isinstance(self.density, (list, tuple)):
+            lo, hi = check_interval(c, "density", self.density, 0.0, 0.5)
+            if hi <= 0:
+                raise ConfigError(f"{c}.density = {self.density!r}: its top must be above 0")
+            object.__setattr__(self, "density", (lo, hi))
+        else:
+            check_number(c, "density", self.density, 0.0, 0.5, lo_open=True)
         check_number(c, "extent", self.extent, 0.0, 1e4, lo_open=True)
         check_number(c, "min_gap", self.min_gap, 0.0, 100.0)
         if not isinstance(self.occlusion, bool):
@@ -98,7 +107,8 @@ def _parked(kc: int, kb: int, k: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _place_torch(u, ev, n_circles, area, extent, gap):
-    """Obstacles.sample's placement in torch ops: u (slot, 4, try, k) uniforms, ev (2, k)."""
+    """Obstacles.sample's placement in torch ops: u (slot, 4, try, k) uniforms, ev (2, k),
+    area (k,) each slot's."""
     k = ev.shape[1]
     kw = dict(device=ev.device, dtype=ev.dtype)
     zeros = torch.zeros(1, k, **kw)
@@ -111,7 +121,7 @@ def _place_torch(u, ev, n_circles, area, extent, gap):
         cx, cy = (2 * us[0] - 1) * extent, (2 * us[1] - 1) * extent
         scale = 0.75 + 0.5 * us[2]
         if slot < n_circles:
-            rho = math.sqrt(area / math.pi) * scale
+            rho = torch.sqrt(area / math.pi) * scale
         else:
             ratio = 0.5 + 1.5 * us[3]  # side ratio hx / hy in [0.5, 2]
             hx = 0.5 * torch.sqrt(area * ratio) * scale
@@ -120,7 +130,7 @@ def _place_torch(u, ev, n_circles, area, extent, gap):
         placed_x, placed_y, placed_r = torch.cat(px), torch.cat(py), torch.cat(pr)
         dx, dy = cx[:, None] - placed_x, cy[:, None] - placed_y  # (try, placed, k)
         room = (torch.sqrt(dx * dx + dy * dy) >= rho[:, None] + placed_r + gap).all(1)
-        found = room.any(0)
+        found = room.any(0) & (area > 0)  # an episode of density 0 has none
         first = room.to(torch.int8).argmax(0)[None]  # the first try with room
 
         def pick(t, first=first):
@@ -192,11 +202,17 @@ class Obstacles:
         u = torch.rand(n_slots, 4, _TRIES, k, generator=self.generator,
                        device=evader_xy.device, dtype=torch.float64)  # fmt: skip
         ev = evader_xy.to(torch.float64)
-        area = cfg.density * (2 * cfg.extent) ** 2 / n_slots
+        density = torch.full((k,), float(np.max(cfg.density)), dtype=torch.float64)
+        if isinstance(cfg.density, tuple):  # drawn after the placement's, which stay as they were
+            lo, hi = cfg.density
+            draw = torch.rand(k, generator=self.generator, device=evader_xy.device,
+                              dtype=torch.float64)  # fmt: skip
+            density = lo + (hi - lo) * draw
+        area = (density * (2 * cfg.extent) ** 2 / n_slots).to(ev.device)  # (k,) per slot
         if fused and kernels() is not None:
             circles, boxes = _parked(cfg.circles, cfg.boxes, k)
-            kernels()[1](u.cpu().numpy(), ev.cpu().numpy(), cfg.circles, area, cfg.extent,
-                         cfg.min_gap, circles, boxes)  # fmt: skip
+            kernels()[1](u.cpu().numpy(), ev.cpu().numpy(), cfg.circles, area.cpu().numpy(),
+                         cfg.extent, cfg.min_gap, circles, boxes)  # fmt: skip
             circles, boxes = torch.from_numpy(circles), torch.from_numpy(boxes)
         else:
             circles, boxes = _place_torch(u, ev, cfg.circles, area, cfg.extent, cfg.min_gap)
@@ -456,8 +472,10 @@ def _place(u, ev, n_circles, area, extent, gap, circles, boxes):
     """_place_torch's placement, one environment at a time; fills circles and boxes."""
     n_slots, tries, k = u.shape[0], u.shape[2], u.shape[3]
     px, py, pr = np.zeros(n_slots + 2), np.zeros(n_slots + 2), np.zeros(n_slots + 2)
-    r0 = math.sqrt(area / math.pi)
     for e in range(k):
+        if area[e] <= 0:  # an episode of density 0: every slot stays parked
+            continue
+        r0 = math.sqrt(area[e] / math.pi)
         px[1], py[1] = ev[0, e], ev[1, e]
         n = 2
         for slot in range(n_slots):
@@ -469,8 +487,8 @@ def _place(u, ev, n_circles, area, extent, gap, circles, boxes):
                     rho = r0 * scale
                 else:
                     ratio = 0.5 + 1.5 * u[slot, 3, t, e]
-                    hx = 0.5 * math.sqrt(area * ratio) * scale
-                    hy = 0.5 * math.sqrt(area / ratio) * scale
+                    hx = 0.5 * math.sqrt(area[e] * ratio) * scale
+                    hy = 0.5 * math.sqrt(area[e] / ratio) * scale
                     rho = math.sqrt(hx * hx + hy * hy)
                 room = True
                 for q in range(n):
