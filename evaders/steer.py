@@ -54,10 +54,10 @@ def steer_plan(obstacles, state: Tensor, plan: Tensor, limits: UnicycleLimits, d
     """A drawn plan (N, n, 2) as `steer_clear` will fly it from states (N, 3): step by step,
     each command filtered at the state the filtered ones before it reach; in the world's
     compiled loop over environments where it has one (learning.world.obstacles.steered_plan)."""
-    steered = getattr(type(obstacles), "steered_plan", None)
+    steered = getattr(obstacles, "steered_plan", None)
     if steered is not None:
         grid = torch.linspace(limits.w[0], limits.w[1], turns, dtype=plan.dtype)
-        out = steered(obstacles, state, plan, grid, limits.v_max * lookahead, dt)
+        out = steered(state, plan, grid, limits.v_max * lookahead, dt)
         if out is not None:
             return out
     out = []

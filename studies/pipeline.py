@@ -299,8 +299,7 @@ class StartedCounter:
     def __call__(self, text: str) -> None:
         if text.endswith(": started"):
             self.started += 1
-        sys.stderr.write(text + "\n")
-        sys.stderr.flush()
+        _say(text)
 
 
 def run(

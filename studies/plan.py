@@ -88,7 +88,11 @@ class Plan:
         return {"game": self.game, **self._world_part(), **kalman}
 
     def _evaders(self, names) -> dict:
-        """The variant's parameters of these evaders, for a stage config (stages read them)."""
+        """The variant's parameters of these evaders, for a stage config (stages read them);
+        every stage that meets an evader names it here, so the game evader is refused here
+        where the world has no game."""
+        if "game" in names:
+            self._game_here("the game evader")
         params = {e: self.evader_params[e] for e in names if e in self.evader_params}
         return {"evader_params": params} if params else {}
 
@@ -122,8 +126,6 @@ class Plan:
         return self.add(Stage(f"marl/s{seed}", S + "marl", {"values": values}, needs))
 
     def student(self, evader: str, mode: str, seed: int) -> str:
-        if evader == "game":
-            self._game_here("the student of the game pursuer")
         name, over = self.p["student"]
         values = StudentConfig.preset_values(name, **over)
         values = run_values(values, "student", self.variant, sensing=mode == "partial")
@@ -144,8 +146,8 @@ class Plan:
         )
 
     def _eval(self, name: str, pursuers: list[dict], needs: dict, evaders, seed: int | None) -> str:
-        if "game" in evaders or any(p.get("name") == "game" for p in pursuers):
-            self._game_here(f"{name}: the game agents")
+        if any(p.get("name") == "game" for p in pursuers):
+            self._game_here(f"{name}: the game pursuer")
         needs = {"tube": "tube", **needs}
         if "marl" in evaders:
             needs["marl"] = self.marl(seed)
@@ -201,9 +203,6 @@ class Plan:
         rate) in ROBOT_UPDATES updates, a probe after each."""
         from learning.training.finetune import FinetuneConfig
 
-        if new_evader == "game":
-            self._game_here("finetuning against the game evader")
-
         name, over = self.p["finetune"]
         values = FinetuneConfig.preset_values(name, **over)  # its world is its student's
         values.update(seed=seed, evader=new_evader, eval_ics=self.p["ics"])
@@ -238,9 +237,6 @@ class Plan:
 
     def direct_ppo(self, seed: int, evader: str = "random") -> str:
         from learning.training.direct_ppo import DirectPPOConfig
-
-        if evader == "game":
-            self._game_here("direct PPO against the game evader")
 
         name, over = self.p["direct_ppo"]
         values = DirectPPOConfig.preset_values(name, **over)

@@ -140,7 +140,7 @@ class TeacherObs:
         if self.arch == "lookahead":
             return torch.cat((now, future_features(obs.future, self.angle)), -1)
         if self.arch == "lookback":
-            return torch.cat((now, prev_action.to(now.dtype)), -1)
+            return torch.cat((now, prev_action), -1)
         return now
 
     def critic(self, obs, prev_action: Tensor | None = None) -> Tensor:
